@@ -1,0 +1,118 @@
+//! The grayscale frame the network sees: one image resized to the network input.
+
+use image::{imageops::FilterType, DynamicImage};
+
+/// A grayscale image as row-major f32 intensities in [0, 1].
+#[derive(Clone, Debug, PartialEq)]
+pub struct GrayFrame {
+    pub width: u32,
+    pub height: u32,
+    pub data: Vec<f32>,
+}
+
+impl GrayFrame {
+    /// A frame of `width`×`height` filled with `value`.
+    pub fn filled(width: u32, height: u32, value: f32) -> Self {
+        Self { width, height, data: vec![value; (width * height) as usize] }
+    }
+
+    /// Converts an image to grayscale and resizes it to `width`×`height` with a
+    /// triangle (area-like) filter. Training sources and camera images both go
+    /// through here, so the network sees one kind of resampling.
+    pub fn from_image(img: &DynamicImage, width: u32, height: u32) -> Self {
+        let gray = img.to_luma32f();
+        let resized = if gray.width() == width && gray.height() == height {
+            gray
+        } else {
+            image::imageops::resize(&gray, width, height, FilterType::Triangle)
+        };
+        Self { width, height, data: resized.into_raw() }
+    }
+
+    /// The value at integer pixel (x, y).
+    #[inline]
+    pub fn at(&self, x: u32, y: u32) -> f32 {
+        self.data[(y * self.width + x) as usize]
+    }
+
+    /// Samples bilinearly at continuous pixel coordinates (pixel centres at
+    /// integer + 0.5), reflecting at the borders so warped content never shows a
+    /// hard constant-colour edge.
+    #[inline]
+    pub fn sample_reflect(&self, x: f32, y: f32) -> f32 {
+        let (w, h) = (self.width as i64, self.height as i64);
+        let fx = x - 0.5;
+        let fy = y - 0.5;
+        let x0 = fx.floor();
+        let y0 = fy.floor();
+        let ax = fx - x0;
+        let ay = fy - y0;
+        let (x0, y0) = (x0 as i64, y0 as i64);
+        let px = |i: i64| reflect(i, w) as usize;
+        let py = |j: i64| reflect(j, h) as usize;
+        let stride = self.width as usize;
+        let (xa, xb, ya, yb) = (px(x0), px(x0 + 1), py(y0), py(y0 + 1));
+        let top = self.data[ya * stride + xa] * (1.0 - ax) + self.data[ya * stride + xb] * ax;
+        let bottom = self.data[yb * stride + xa] * (1.0 - ax) + self.data[yb * stride + xb] * ax;
+        top * (1.0 - ay) + bottom * ay
+    }
+
+    /// Samples bilinearly, with zero outside the image (for masks and heatmaps).
+    #[inline]
+    pub fn sample_zero(&self, x: f32, y: f32) -> f32 {
+        let fx = x - 0.5;
+        let fy = y - 0.5;
+        let x0 = fx.floor();
+        let y0 = fy.floor();
+        let ax = fx - x0;
+        let ay = fy - y0;
+        let (x0, y0) = (x0 as i64, y0 as i64);
+        let get = |i: i64, j: i64| -> f32 {
+            if i < 0 || j < 0 || i >= self.width as i64 || j >= self.height as i64 {
+                0.0
+            } else {
+                self.data[(j as usize) * self.width as usize + i as usize]
+            }
+        };
+        let top = get(x0, y0) * (1.0 - ax) + get(x0 + 1, y0) * ax;
+        let bottom = get(x0, y0 + 1) * (1.0 - ax) + get(x0 + 1, y0 + 1) * ax;
+        top * (1.0 - ay) + bottom * ay
+    }
+}
+
+/// Reflects an index into [0, n) (mirror without repeating the edge pixel twice).
+fn reflect(i: i64, n: i64) -> i64 {
+    if n == 1 {
+        return 0;
+    }
+    let period = 2 * (n - 1);
+    let m = i.rem_euclid(period);
+    if m < n {
+        m
+    } else {
+        period - m
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bilinear_sampling_at_centres_and_between() {
+        let f = GrayFrame { width: 2, height: 1, data: vec![0.0, 1.0] };
+        assert_eq!(f.sample_reflect(0.5, 0.5), 0.0);
+        assert_eq!(f.sample_reflect(1.5, 0.5), 1.0);
+        assert!((f.sample_reflect(1.0, 0.5) - 0.5).abs() < 1e-6);
+        assert_eq!(f.sample_zero(-0.5, 0.5), 0.0);
+        assert!((f.sample_zero(2.0, 0.5) - 0.5).abs() < 1e-6);
+    }
+
+    #[test]
+    fn reflect_mirrors_indices() {
+        assert_eq!(reflect(-1, 4), 1);
+        assert_eq!(reflect(4, 4), 2);
+        assert_eq!(reflect(7, 4), 1);
+        assert_eq!(reflect(3, 4), 3);
+    }
+}
