@@ -1,1 +1,22 @@
+//! Data set reading and one-to-many sample synthesis for PR3Net (paper section III-B).
+//!
+//! Everything here works on plain grayscale frames and `nalgebra` transforms and has
+//! no tch dependency, so it builds and tests fast; the training crate turns samples
+//! into tensors.
 
+pub mod augment;
+pub mod dataset;
+pub mod error;
+pub mod heatmap;
+pub mod similarity;
+pub mod stream;
+pub mod synthesizer;
+pub mod toy;
+pub mod warp;
+pub mod write;
+
+pub use dataset::{Dataset, DatasetMeta, TestItem};
+pub use error::DatasetError;
+pub use similarity::Similarity;
+pub use stream::SampleStream;
+pub use synthesizer::{SynthConfig, SyntheticSample, Synthesizer};
