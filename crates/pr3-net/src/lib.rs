@@ -1,1 +1,18 @@
-pub fn x() -> tch::Tensor { tch::Tensor::zeros([1], (tch::Kind::Float, tch::Device::Cpu)) }
+//! PR3Net, the 3-DoF pose regression network of the paper (section III-A), with
+//! every part switchable for ablation, its losses (eq. 2-5, 7), checkpoints and
+//! inference.
+
+pub mod checkpoint;
+pub mod config;
+pub mod decode;
+pub mod error;
+pub mod infer;
+pub mod loss;
+pub mod model;
+pub mod preprocess;
+
+pub use checkpoint::{load_checkpoint, save_checkpoint, Checkpoint};
+pub use config::{NetConfig, PoseHead};
+pub use error::NetError;
+pub use infer::Estimator;
+pub use model::{NetOutput, Pr3Net};

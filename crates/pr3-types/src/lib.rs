@@ -5,6 +5,7 @@
 pub mod angle;
 pub mod frame;
 pub mod metrics;
+pub mod peak;
 pub mod pose;
 
 pub use angle::{angle_error_deg, wrap_deg_360, wrap_deg_signed};

@@ -1,0 +1,22 @@
+//! Errors of the network crate.
+
+use std::path::PathBuf;
+
+/// What can go wrong building, saving, loading or running a model.
+#[derive(Debug, thiserror::Error)]
+pub enum NetError {
+    /// A model folder or one of its files is missing or unreadable.
+    #[error("{}: {what}", path.display())]
+    Unreadable { path: PathBuf, what: String },
+    /// A weights file does not fit the architecture its config describes.
+    #[error("{}: {what}", path.display())]
+    Mismatch { path: PathBuf, what: String },
+    /// A configuration that cannot describe a network.
+    #[error("invalid network configuration: {0}")]
+    InvalidConfig(String),
+    /// libtorch reported an error.
+    #[error("libtorch: {0}")]
+    Torch(#[from] tch::TchError),
+    #[error("{}: {source}", path.display())]
+    Io { path: PathBuf, source: std::io::Error },
+}
