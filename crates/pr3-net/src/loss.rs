@@ -69,6 +69,12 @@ impl AdaptiveWeights {
             .expect("at least one loss")
     }
 
+    /// One loss scaled by its weight 1/σ_i² alone, without the regulariser: for
+    /// extra terms that should weigh like task i (such as its consistency term).
+    pub fn scale(&self, index: i64, loss: &Tensor) -> Tensor {
+        loss / self.sigma.get(index).square()
+    }
+
     /// The current σ values.
     pub fn sigmas(&self) -> Vec<f64> {
         Vec::<f64>::try_from(self.sigma.to_kind(Kind::Double).detach()).unwrap_or_default()

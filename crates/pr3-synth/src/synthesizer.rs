@@ -116,6 +116,11 @@ impl Synthesizer {
         self.pose
     }
 
+    /// The reference point and keypoints of the annotated view, input pixels.
+    pub fn annotated_points(&self) -> &[(f64, f64)] {
+        &self.points
+    }
+
     /// The object radius in input pixels.
     pub fn object_radius(&self) -> f64 {
         self.object_radius

@@ -1,0 +1,191 @@
+//! The subcommands' bodies.
+
+use crate::{DeviceArg, HeadArg, PresetArg, SynthesisArg};
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use pr3_net::{Estimator, PoseHead};
+use pr3_synth::dataset::read_image;
+use pr3_synth::{Dataset, SynthConfig, Synthesizer};
+use pr3_train::{evaluate_test_split, Ablation, Preset, TrainConfig};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// `pr3 train` arguments.
+#[derive(Args)]
+pub struct TrainArgs {
+    /// Data set folder (annotated/, background.png, unlabeled/; test/ is never read).
+    #[arg(long)]
+    dataset: PathBuf,
+    /// Model folder to write (replaced atomically when training succeeds).
+    #[arg(long)]
+    out: PathBuf,
+    #[arg(long, value_enum, default_value = "quick")]
+    preset: PresetArg,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Ablation: feed the plain image instead of the image-coordinate fusion.
+    #[arg(long)]
+    no_coord_maps: bool,
+    /// Ablation: no auxiliary branch (implies the regression head).
+    #[arg(long)]
+    no_aux: bool,
+    /// Ablation: sum the losses instead of the adaptive weighted loss.
+    #[arg(long)]
+    no_awl: bool,
+    /// Ablation: no semi-supervised fine-tuning.
+    #[arg(long)]
+    no_ssf: bool,
+    /// Override the preset's pose head.
+    #[arg(long, value_enum)]
+    head: Option<HeadArg>,
+    /// Override the preset's synthesis.
+    #[arg(long, value_enum)]
+    synthesis: Option<SynthesisArg>,
+    /// Override the supervised epochs.
+    #[arg(long)]
+    epochs: Option<usize>,
+    /// Override the fine-tuning epochs.
+    #[arg(long)]
+    finetune_epochs: Option<usize>,
+    /// Override the synthetic samples per epoch.
+    #[arg(long)]
+    samples: Option<u64>,
+    #[arg(long, value_enum, default_value = "cpu")]
+    device: DeviceArg,
+}
+
+/// Resolves the device, refusing CUDA when libtorch sees no GPU.
+pub fn device(arg: DeviceArg) -> Result<tch::Device> {
+    match arg {
+        DeviceArg::Cpu => Ok(tch::Device::Cpu),
+        DeviceArg::Cuda if tch::Cuda::is_available() => Ok(tch::Device::Cuda(0)),
+        DeviceArg::Cuda => bail!("--device cuda: libtorch sees no CUDA device on this machine"),
+    }
+}
+
+pub fn train(args: TrainArgs) -> Result<()> {
+    let device = device(args.device)?;
+    let preset = match args.preset {
+        PresetArg::Quick => Preset::Quick,
+        PresetArg::Paper => Preset::Paper,
+    };
+    let ablation = Ablation { no_coord_maps: args.no_coord_maps, no_aux: args.no_aux, no_awl: args.no_awl, no_ssf: args.no_ssf };
+    let mut cfg = TrainConfig::preset(preset, ablation, args.seed);
+    if let Some(head) = args.head {
+        if matches!(head, HeadArg::Heatmap) && args.no_aux {
+            bail!("--head heatmap needs the auxiliary branch: drop --no-aux");
+        }
+        cfg.net.head = match head {
+            HeadArg::Regression => PoseHead::Regression,
+            HeadArg::Heatmap => PoseHead::Heatmap,
+        };
+    }
+    if let Some(s) = args.synthesis {
+        cfg.synthesis.augment = synthesis_for(s, &cfg).augment;
+    }
+    cfg.epochs = args.epochs.unwrap_or(cfg.epochs);
+    cfg.finetune_epochs = args.finetune_epochs.unwrap_or(cfg.finetune_epochs);
+    cfg.train_samples = args.samples.unwrap_or(cfg.train_samples);
+    let dataset = Dataset::load(&args.dataset).context("cannot load the data set")?;
+    eprintln!(
+        "training {:?} preset on {} ({} unlabeled images), input {}x{}, head {:?}",
+        cfg.preset,
+        dataset.meta.name,
+        dataset.unlabeled.len(),
+        cfg.net.input_width,
+        cfg.net.input_height,
+        cfg.net.head
+    );
+    let report = pr3_train::train(&dataset, &cfg, device, &args.out).context("training failed")?;
+    eprintln!(
+        "wrote {} in {:.0} s (supervised {:.0} s, fine-tuning {:.0} s, waited {:.1} s for data)",
+        args.out.display(),
+        report.wall_time_s,
+        report.supervised_s,
+        report.finetune_s,
+        report.data_wait_s
+    );
+    Ok(())
+}
+
+fn synthesis_for(s: SynthesisArg, cfg: &TrainConfig) -> SynthConfig {
+    let (w, h) = (cfg.net.input_width, cfg.net.input_height);
+    match s {
+        SynthesisArg::Paper => SynthConfig::paper(w, h),
+        SynthesisArg::Extended => SynthConfig::extended(w, h),
+    }
+}
+
+pub fn eval(model: &Path, dataset: &Path, json: bool, details: Option<&Path>, device_arg: DeviceArg) -> Result<()> {
+    let estimator = Estimator::load(model, device(device_arg)?).context("cannot load the model")?;
+    let symmetry = estimator.checkpoint().net.symmetry_order;
+    let report = evaluate_test_split(&estimator, dataset, symmetry).context("evaluation failed")?;
+    let m = report.metrics;
+    if let Some(path) = details {
+        let mut w = csv::Writer::from_path(path).with_context(|| format!("cannot write {}", path.display()))?;
+        w.write_record(["file", "u", "v", "theta_deg", "pos_err_px448", "ang_err_deg", "success"])?;
+        for (item, p, e) in &report.items {
+            w.write_record([
+                item.file.clone(),
+                format!("{:.4}", p.u),
+                format!("{:.4}", p.v),
+                format!("{:.4}", p.theta_deg),
+                format!("{:.3}", e.position_px),
+                format!("{:.3}", e.angle_deg),
+                (e.success() as u8).to_string(),
+            ])?;
+        }
+        w.flush()?;
+    }
+    if json {
+        let line = serde_json::json!({ "ape": m.ape, "aae": m.aae, "sr": m.sr, "n": m.n, "fps": report.fps });
+        println!("{line}");
+    } else {
+        println!(
+            "n={}  APE={:.3} px  AAE={:.3} deg  SR={:.2} %  fps={:.1}  [448x300 scale, threshold 10 px / 10 deg, batch 1]",
+            m.n, m.ape, m.aae, m.sr, report.fps
+        );
+    }
+    Ok(())
+}
+
+pub fn predict(model: &Path, images: &[PathBuf], out: Option<&Path>, device_arg: DeviceArg) -> Result<()> {
+    let estimator = Estimator::load(model, device(device_arg)?).context("cannot load the model")?;
+    // Read everything first: a bad file fails the command before anything is written.
+    let decoded = images.iter().map(|p| read_image(p)).collect::<Result<Vec<_>, _>>()?;
+    let mut text = String::from("file,u,v,theta_deg\n");
+    for (path, image) in images.iter().zip(&decoded) {
+        let pose = estimator.estimate(std::slice::from_ref(image))[0];
+        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        if name.contains([',', '"', '\n']) {
+            bail!("{}: file name contains a character that CSV would have to quote", path.display());
+        }
+        text.push_str(&format!("{name},{:.4},{:.4},{:.4}\n", pose.u, pose.v, pose.theta_deg));
+    }
+    match out {
+        None => std::io::stdout().write_all(text.as_bytes())?,
+        Some(path) => {
+            // Temporary file then rename: never a half-written predictions file.
+            let tmp = path.with_extension("csv.partial");
+            std::fs::write(&tmp, &text).with_context(|| format!("cannot write {}", tmp.display()))?;
+            std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))?;
+        }
+    }
+    Ok(())
+}
+
+pub fn synth(dataset: &Path, out: &Path, n: u64, preset: PresetArg, synthesis: Option<SynthesisArg>, seed: u64) -> Result<()> {
+    let preset = match preset {
+        PresetArg::Quick => Preset::Quick,
+        PresetArg::Paper => Preset::Paper,
+    };
+    let cfg = TrainConfig::preset(preset, Ablation::default(), seed);
+    let synth_cfg = synthesis.map(|s| synthesis_for(s, &cfg)).unwrap_or_else(|| cfg.synthesis.clone());
+    let dataset = Dataset::load(dataset).context("cannot load the data set")?;
+    let synth = Synthesizer::new(&dataset, synth_cfg, seed);
+    let samples: Vec<_> = (0..n).map(|i| (i, synth.sample(i))).collect();
+    let written = pr3_synth::write::write_samples(out, samples.iter().map(|(i, s)| (*i, s)))
+        .with_context(|| format!("cannot write samples to {}", out.display()))?;
+    eprintln!("wrote {written} samples to {} (image, _mask, _overlay PNGs and labels.csv)", out.display());
+    Ok(())
+}

@@ -1,0 +1,122 @@
+//! `pr3`: synthesise training samples, train PR3Net, evaluate it on a labeled
+//! test split and predict poses of images.
+
+mod bench;
+mod commands;
+
+use clap::{Parser, Subcommand, ValueEnum};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// PR3Net: 3-DoF pose regression (u, v, θ) learnt from one annotated image.
+#[derive(Parser)]
+#[command(name = "pr3", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+/// The compute device.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum DeviceArg {
+    Cpu,
+    Cuda,
+}
+
+/// The training preset.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum PresetArg {
+    /// CPU configuration: trains within 15 minutes on 2 cores.
+    Quick,
+    /// The paper's configuration (300×448, 5000/500, 40 + 10 epochs, batch 2).
+    Paper,
+}
+
+/// Where the pose comes from at inference.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum HeadArg {
+    /// The paper's fully connected regression output.
+    Regression,
+    /// Reference-point and keypoint heatmaps of the auxiliary branch.
+    Heatmap,
+}
+
+/// Which nuisances the synthesis adds.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum SynthesisArg {
+    /// Noise, blur, brightness, contrast and random blocks (the paper).
+    Paper,
+    /// The paper's set plus distractors, bars, shadows and lighting gradients.
+    Extended,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Train a model from a data set's annotated image, background and unlabeled images.
+    Train(commands::TrainArgs),
+    /// Evaluate a model on DATASET/test (labels.csv): APE, AAE, SR and fps.
+    Eval {
+        /// Model folder written by `pr3 train`.
+        #[arg(long)]
+        model: PathBuf,
+        /// Data set folder with test/labels.csv.
+        #[arg(long)]
+        dataset: PathBuf,
+        /// Print exactly one JSON line {"ape","aae","sr","n","fps"} (sr in percent).
+        #[arg(long)]
+        json: bool,
+        /// Also write per-image predictions and errors to this CSV.
+        #[arg(long)]
+        details: Option<PathBuf>,
+        #[arg(long, value_enum, default_value = "cpu")]
+        device: DeviceArg,
+    },
+    /// Predict poses of images; CSV `file,u,v,theta_deg` in each image's native pixels.
+    Predict {
+        #[arg(long)]
+        model: PathBuf,
+        /// Image files.
+        #[arg(long, num_args = 1.., required = true)]
+        images: Vec<PathBuf>,
+        /// Output CSV (default: standard output).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long, value_enum, default_value = "cpu")]
+        device: DeviceArg,
+    },
+    /// Write N synthetic samples with labels, masks and overlay pictures.
+    Synth {
+        #[arg(long)]
+        dataset: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 16)]
+        n: u64,
+        #[arg(long, value_enum, default_value = "quick")]
+        preset: PresetArg,
+        #[arg(long, value_enum)]
+        synthesis: Option<SynthesisArg>,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+    /// Measure synthesis samples/s and inference GFLOP/s against matrix-multiply GFLOP/s.
+    Bench(bench::BenchArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Train(args) => commands::train(args),
+        Command::Eval { model, dataset, json, details, device } => commands::eval(&model, &dataset, json, details.as_deref(), device),
+        Command::Predict { model, images, out, device } => commands::predict(&model, &images, out.as_deref(), device),
+        Command::Synth { dataset, out, n, preset, synthesis, seed } => commands::synth(&dataset, &out, n, preset, synthesis, seed),
+        Command::Bench(args) => bench::run(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

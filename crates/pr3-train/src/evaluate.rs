@@ -1,0 +1,44 @@
+//! Evaluation on a data set's labeled test split: the paper's metrics and the
+//! inference speed at batch 1.
+
+use crate::TrainError;
+use pr3_net::Estimator;
+use pr3_synth::dataset::read_image;
+use pr3_synth::{Dataset, TestItem};
+use pr3_types::{ImagePose, PoseErrors, PoseMetrics};
+use serde::Serialize;
+use std::path::Path;
+use std::time::Instant;
+
+/// Metrics of one evaluation.
+#[derive(Clone, Debug, Serialize)]
+pub struct EvalReport {
+    pub metrics: PoseMetrics,
+    /// Images per second at batch 1: preprocessing and network, not file decoding.
+    pub fps: f64,
+    /// Per image: file, prediction, errors.
+    #[serde(skip)]
+    pub items: Vec<(TestItem, ImagePose, PoseErrors)>,
+}
+
+/// Evaluates `estimator` on `dataset_root/test` (labels.csv), one image at a time.
+pub fn evaluate_test_split(estimator: &Estimator, dataset_root: &Path, symmetry: u32) -> Result<EvalReport, TrainError> {
+    let items = Dataset::test_split(dataset_root)?;
+    let images = items.iter().map(|item| read_image(&item.path)).collect::<Result<Vec<_>, _>>()?;
+    // One warm-up run: the first call pays for libtorch's lazy initialisation.
+    let _ = estimator.estimate(std::slice::from_ref(&images[0]));
+    let started = Instant::now();
+    let mut predictions = Vec::with_capacity(images.len());
+    for image in &images {
+        predictions.push(estimator.estimate(std::slice::from_ref(image))[0]);
+    }
+    let elapsed = started.elapsed().as_secs_f64();
+    let mut out = Vec::with_capacity(items.len());
+    for ((item, pred), image) in items.into_iter().zip(predictions).zip(&images) {
+        let errors = PoseErrors::measure(&pred, &item.pose, (image.width(), image.height()), symmetry);
+        out.push((item, pred, errors));
+    }
+    let errors: Vec<_> = out.iter().map(|(_, _, e)| *e).collect();
+    let metrics = PoseMetrics::aggregate(&errors).expect("test split is not empty");
+    Ok(EvalReport { metrics, fps: out.len() as f64 / elapsed, items: out })
+}

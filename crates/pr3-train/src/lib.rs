@@ -1,0 +1,19 @@
+//! PR3Net training (paper sections III-B/C): presets, supervised training on
+//! one-to-many synthesis, semi-supervised fine-tuning on unlabeled images, and
+//! evaluation on a labeled test split. Takes a [`TrainConfig`], not CLI arguments,
+//! so the CLI and the training service share it.
+
+pub mod batch;
+pub mod config;
+pub mod error;
+pub mod evaluate;
+pub mod finetune;
+pub mod progress;
+pub mod schedule;
+pub mod shift;
+pub mod trainer;
+
+pub use config::{Ablation, Preset, TrainConfig};
+pub use error::TrainError;
+pub use evaluate::{evaluate_test_split, EvalReport};
+pub use trainer::{train, TrainReport};

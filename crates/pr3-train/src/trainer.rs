@@ -1,0 +1,213 @@
+//! Supervised training on synthesis (paper III-A/B), then fine-tuning (III-C), and
+//! the atomic write of the model folder.
+
+use crate::batch::Batch;
+use crate::config::TrainConfig;
+use crate::finetune::{finetune, load_unlabeled};
+use crate::progress::epoch_bar;
+use crate::schedule::learning_rate;
+use crate::TrainError;
+use pr3_net::checkpoint::{save_checkpoint, Checkpoint};
+use pr3_net::decode::keypoint_geometry;
+use pr3_net::infer::estimate_input_frame;
+use pr3_net::loss::{map_loss, pose_loss, AdaptiveWeights};
+use pr3_net::{NetConfig, Pr3Net};
+use pr3_synth::{Dataset, SampleStream, Synthesizer};
+use pr3_types::{PoseErrors, PoseMetrics};
+use serde::Serialize;
+use std::path::Path;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use tch::{nn, nn::OptimizerConfig, Device, Tensor};
+
+/// Sample index ranges, kept apart so validation never sees a training sample.
+pub const VALIDATION_OFFSET: u64 = 1 << 40;
+pub const FINETUNE_OFFSET: u64 = 1 << 41;
+/// Samples the synthesis workers may run ahead of the training loop.
+const LOOKAHEAD: usize = 64;
+
+/// What a training run measured; written to the model folder as `metrics.json`.
+#[derive(Clone, Debug, Serialize)]
+pub struct TrainReport {
+    /// Metrics on the held-back synthetic validation split (448×300 scale).
+    pub validation: PoseMetrics,
+    pub wall_time_s: f64,
+    pub supervised_s: f64,
+    pub finetune_s: f64,
+    /// Time the training loop spent waiting for synthesis.
+    pub data_wait_s: f64,
+    pub steps: usize,
+    /// Loss of the last supervised step and the last fine-tuning step.
+    pub last_supervised_loss: f64,
+    pub last_finetune_loss: Option<f64>,
+    /// σ of the adaptive weighted loss at the end (pose, foreground, keypoints).
+    pub awl_sigmas: Vec<f64>,
+    pub config: TrainConfig,
+}
+
+/// The network configuration for a data set: heatmap count, keypoint geometry and
+/// symmetry come from its annotation.
+pub fn net_config_for(cfg: &TrainConfig, synth: &Synthesizer, symmetry_order: u32) -> Result<NetConfig, TrainError> {
+    let reference = synth.annotated_points().to_vec();
+    let (offsets, distances) = keypoint_geometry(&reference, synth.annotated_pose().theta_deg);
+    let net = NetConfig {
+        heatmaps: synth.heatmap_count(),
+        symmetry_order,
+        keypoint_offsets_deg: offsets,
+        keypoint_distances_px: distances,
+        ..cfg.net.clone()
+    };
+    net.validate()?;
+    Ok(net)
+}
+
+/// The supervised loss of one batch: eq. 2-4 combined by eq. 5 (or summed).
+pub(crate) fn supervised_loss(net: &Pr3Net, awl: &AdaptiveWeights, batch: &Batch, cfg: &TrainConfig) -> Tensor {
+    let with_maps = net.config().auxiliary;
+    let out = net.forward(&batch.images, true, with_maps);
+    let lp = pose_loss(&out.pose, &batch.poses, net.config().symmetry_order);
+    let Some(maps) = out.maps else { return lp };
+    let ls = map_loss(&maps.narrow(1, 0, 1), &batch.masks, 0.0);
+    let lk = map_loss(&maps.narrow(1, 1, batch.heatmaps.size()[1]), &batch.heatmaps, cfg.heatmap_positive_weight);
+    if cfg.awl {
+        awl.combine(&[lp, ls, lk])
+    } else {
+        lp + ls + lk
+    }
+}
+
+/// Trains on `dataset` and writes the model folder `out` atomically: everything
+/// goes into a temporary sibling folder that is renamed into place at the end,
+/// so `out` is never half-written.
+pub fn train(dataset: &Dataset, cfg: &TrainConfig, device: Device, out: &Path) -> Result<TrainReport, TrainError> {
+    let started = Instant::now();
+    if cfg.batch_size == 0 || cfg.train_samples < cfg.batch_size as u64 {
+        return Err(TrainError::Invalid("batch size must be between 1 and the samples per epoch".into()));
+    }
+    let synth = Arc::new(Synthesizer::new(dataset, cfg.synthesis.clone(), cfg.seed));
+    let net_cfg = net_config_for(cfg, &synth, dataset.meta.symmetry_order)?;
+    // Fail on unreadable unlabeled images now, not after the supervised stage.
+    let unlabeled = if cfg.ssf && cfg.finetune_epochs > 0 { load_unlabeled(dataset, &net_cfg)? } else { vec![] };
+    if cfg.ssf && cfg.finetune_epochs > 0 && unlabeled.is_empty() {
+        return Err(TrainError::Invalid(format!(
+            "{}: no unlabeled images for fine-tuning (use --no-ssf to train without)",
+            dataset.root.join("unlabeled").display()
+        )));
+    }
+    tch::manual_seed(cfg.seed as i64);
+    let vs = nn::VarStore::new(device);
+    let net = Pr3Net::new(&vs.root(), &net_cfg);
+    let awl = AdaptiveWeights::new(&(vs.root() / "awl"), 3);
+    let mut opt = nn::Adam::default().build(&vs, cfg.learning_rate)?;
+
+    let steps_per_epoch = (cfg.train_samples / cfg.batch_size as u64) as usize;
+    let total_steps = steps_per_epoch * cfg.epochs;
+    let mut step = 0;
+    let mut data_wait = Duration::ZERO;
+    let mut last_loss = f64::NAN;
+    for epoch in 0..cfg.epochs {
+        let first = if cfg.fresh_samples { epoch as u64 * cfg.train_samples } else { 0 };
+        let mut stream = SampleStream::start(Arc::clone(&synth), first, cfg.train_samples, cfg.workers, LOOKAHEAD);
+        let bar = epoch_bar("train", epoch, cfg.epochs, steps_per_epoch as u64);
+        let mut running = 0.0;
+        for i in 0..steps_per_epoch {
+            let wait = Instant::now();
+            let samples: Vec<_> = stream.by_ref().take(cfg.batch_size).collect();
+            data_wait += wait.elapsed();
+            let batch = Batch::new(&samples, device);
+            opt.set_lr(learning_rate(cfg.learning_rate, step, total_steps, total_steps / 50, 0.05));
+            let loss = supervised_loss(&net, &awl, &batch, cfg);
+            opt.backward_step(&loss);
+            last_loss = loss.double_value(&[]);
+            running += last_loss;
+            step += 1;
+            bar.inc(1);
+            bar.set_message(format!("loss {:.4}", running / (i + 1) as f64));
+        }
+        bar.finish_and_clear();
+        eprintln!(
+            "train epoch {}/{}: loss {:.4}, {:.0} s elapsed",
+            epoch + 1,
+            cfg.epochs,
+            running / steps_per_epoch.max(1) as f64,
+            started.elapsed().as_secs_f64()
+        );
+    }
+    let supervised_s = started.elapsed().as_secs_f64();
+
+    let last_finetune_loss = if cfg.ssf && cfg.finetune_epochs > 0 {
+        Some(finetune(&net, &vs, &awl, &synth, &unlabeled, cfg, device)?)
+    } else {
+        None
+    };
+    let finetune_s = started.elapsed().as_secs_f64() - supervised_s;
+
+    let validation = validate(&net, &synth, cfg, device);
+    eprintln!(
+        "validation ({} synthetic samples): APE {:.2} px, AAE {:.2} deg, SR {:.1} %",
+        validation.n, validation.ape, validation.aae, validation.sr
+    );
+    let report = TrainReport {
+        validation,
+        wall_time_s: started.elapsed().as_secs_f64(),
+        supervised_s,
+        finetune_s,
+        data_wait_s: data_wait.as_secs_f64(),
+        steps: step,
+        last_supervised_loss: last_loss,
+        last_finetune_loss,
+        awl_sigmas: awl.sigmas(),
+        config: cfg.clone(),
+    };
+    let checkpoint = Checkpoint::new(net_cfg, dataset.meta.name.clone(), dataset.native_size());
+    write_model_dir(out, &checkpoint, &vs, &report)?;
+    Ok(report)
+}
+
+/// Metrics on the held-back synthetic split, at 448×300 scale.
+pub fn validate(net: &Pr3Net, synth: &Arc<Synthesizer>, cfg: &TrainConfig, device: Device) -> PoseMetrics {
+    let input = (cfg.net.input_width, cfg.net.input_height);
+    let symmetry = net.config().symmetry_order;
+    let mut errors = Vec::with_capacity(cfg.val_samples as usize);
+    let stream = SampleStream::start(Arc::clone(synth), VALIDATION_OFFSET, cfg.val_samples, cfg.workers, LOOKAHEAD);
+    let samples: Vec<_> = stream.collect();
+    for chunk in samples.chunks(16) {
+        let batch = Batch::new(chunk, device);
+        let predicted = estimate_input_frame(net, &batch.images);
+        for (p, s) in predicted.iter().zip(chunk) {
+            errors.push(PoseErrors::measure(p, &s.pose, input, symmetry));
+        }
+    }
+    PoseMetrics::aggregate(&errors).expect("validation split is not empty")
+}
+
+fn write_model_dir(out: &Path, checkpoint: &Checkpoint, vs: &nn::VarStore, report: &TrainReport) -> Result<(), TrainError> {
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| TrainError::Io { path, source }
+    };
+    let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "model".into());
+    let parent = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(parent).map_err(io(parent))?;
+    let staging = parent.join(format!(".{name}.partial-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&staging);
+    std::fs::create_dir_all(&staging).map_err(io(&staging))?;
+    let written = (|| {
+        save_checkpoint(&staging, checkpoint, vs)?;
+        let metrics = serde_json::to_string_pretty(report).expect("report serialises");
+        std::fs::write(staging.join("metrics.json"), metrics).map_err(io(&staging))?;
+        Ok::<_, TrainError>(())
+    })();
+    if let Err(e) = written {
+        let _ = std::fs::remove_dir_all(&staging);
+        return Err(e);
+    }
+    // Replace an earlier model only once the new one is complete.
+    let previous = parent.join(format!(".{name}.previous-{}", std::process::id()));
+    if out.exists() {
+        std::fs::rename(out, &previous).map_err(io(out))?;
+    }
+    std::fs::rename(&staging, out).map_err(io(out))?;
+    let _ = std::fs::remove_dir_all(&previous);
+    Ok(())
+}
