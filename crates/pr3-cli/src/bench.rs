@@ -5,7 +5,7 @@ use crate::{DeviceArg, PresetArg};
 use anyhow::{Context, Result};
 use clap::Args;
 use pr3_net::infer::estimate_input_frame;
-use pr3_net::{Estimator, Pr3Net};
+use pr3_net::Pr3Net;
 use pr3_synth::{Dataset, SampleStream, Synthesizer};
 use pr3_train::{Ablation, Preset, TrainConfig};
 use std::path::PathBuf;
@@ -49,13 +49,23 @@ pub fn run(args: BenchArgs) -> Result<()> {
     }
     let device = crate::commands::device(args.device)?;
     let matmul = matmul_gflops(device);
-    println!("matmul: {matmul:.1} GFLOP/s (fp32 1024x1024, {} threads)", tch::get_num_threads());
+    println!(
+        "matmul: {matmul:.1} GFLOP/s (fp32 1024x1024, {} threads)",
+        tch::get_num_threads()
+    );
     if let Some(model) = args.model {
-        let estimator = Estimator::load(&model, device).context("cannot load the model")?;
-        let (checkpoint, vs, net) = pr3_net::load_checkpoint(&model, device)?;
-        drop(estimator);
+        let (checkpoint, vs, net) =
+            pr3_net::load_checkpoint(&model, device).context("cannot load the model")?;
         let flops = forward_flops(&net);
-        let input = Tensor::rand([1, 1, checkpoint.net.input_height as i64, checkpoint.net.input_width as i64], (Kind::Float, device));
+        let input = Tensor::rand(
+            [
+                1,
+                1,
+                checkpoint.net.input_height as i64,
+                checkpoint.net.input_width as i64,
+            ],
+            (Kind::Float, device),
+        );
         let _ = estimate_input_frame(&net, &input);
         let runs = 50;
         let started = Instant::now();
@@ -117,17 +127,20 @@ fn forward_flops(net: &Pr3Net) -> f64 {
         cin = width;
     }
     let flat = (c.regression_widths[3] as f64) * rh * rw;
-    total += 2.0 * (flat * c.fc_hidden[0] as f64 + (c.fc_hidden[0] * c.fc_hidden[1]) as f64 + c.fc_hidden[1] as f64 * 3.0);
+    total += 2.0
+        * (flat * c.fc_hidden[0] as f64
+            + (c.fc_hidden[0] * c.fc_hidden[1]) as f64
+            + c.fc_hidden[1] as f64 * 3.0);
     if head_heatmap {
         let mut input = c.encoder_widths[4];
         for k in 0..4 {
-            let skip = c.encoder_widths[3 - k];
+            let (skip, width) = (c.encoder_widths[3 - k], c.decoder_widths[k]);
             let (sh, sw) = sizes[3 - k];
-            total += conv(sh, sw, input + skip, skip) + 2.0 * conv(sh, sw, skip, skip);
-            input = skip;
+            total += conv(sh, sw, input + skip, width) + 2.0 * conv(sh, sw, width, width);
+            input = width;
         }
         let (sh, sw) = sizes[0];
-        total += conv(sh, sw, c.encoder_widths[0], 1 + c.heatmaps as i64);
+        total += conv(sh, sw, c.decoder_widths[3], 1 + c.heatmaps as i64);
     }
     total
 }

@@ -22,6 +22,9 @@ pub struct NetConfig {
     pub input_height: u32,
     /// Output channels of the five encoder blocks.
     pub encoder_widths: [i64; 5],
+    /// Output channels of the auxiliary branch's four decoder blocks (deepest first);
+    /// the paper's U-shape mirrors the encoder, `[w3, w2, w1, w0]`.
+    pub decoder_widths: [i64; 4],
     /// Output channels of the regression branch's four convolutions.
     pub regression_widths: [i64; 4],
     /// Hidden sizes of the first two fully connected layers (the third gives u, v, θ).
@@ -60,18 +63,26 @@ impl NetConfig {
             )));
         }
         if self.head == PoseHead::Heatmap && !self.auxiliary {
-            return Err(NetError::InvalidConfig("the heatmap head needs the auxiliary branch".into()));
+            return Err(NetError::InvalidConfig(
+                "the heatmap head needs the auxiliary branch".into(),
+            ));
         }
         if self.head == PoseHead::Heatmap && self.heatmaps < 2 {
-            return Err(NetError::InvalidConfig("the heatmap head needs at least one keypoint".into()));
+            return Err(NetError::InvalidConfig(
+                "the heatmap head needs at least one keypoint".into(),
+            ));
         }
         if self.keypoint_offsets_deg.len() != self.heatmaps.saturating_sub(1)
             || self.keypoint_distances_px.len() != self.keypoint_offsets_deg.len()
         {
-            return Err(NetError::InvalidConfig("keypoint offsets do not match the heatmap count".into()));
+            return Err(NetError::InvalidConfig(
+                "keypoint offsets do not match the heatmap count".into(),
+            ));
         }
         if self.symmetry_order == 0 {
-            return Err(NetError::InvalidConfig("symmetry order must be at least 1".into()));
+            return Err(NetError::InvalidConfig(
+                "symmetry order must be at least 1".into(),
+            ));
         }
         Ok(())
     }

@@ -19,4 +19,4 @@ pub use dataset::{Dataset, DatasetMeta, TestItem};
 pub use error::DatasetError;
 pub use similarity::Similarity;
 pub use stream::SampleStream;
-pub use synthesizer::{SynthConfig, SyntheticSample, Synthesizer};
+pub use synthesizer::{SynthConfig, Synthesizer, SyntheticSample};

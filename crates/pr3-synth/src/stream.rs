@@ -1,6 +1,6 @@
 //! Samples made on worker threads while the consumer (the training loop) works.
 
-use crate::{SyntheticSample, Synthesizer};
+use crate::{Synthesizer, SyntheticSample};
 use std::collections::BTreeMap;
 use std::sync::mpsc::{sync_channel, Receiver};
 use std::sync::Arc;
@@ -19,7 +19,13 @@ pub struct SampleStream {
 
 impl SampleStream {
     /// Starts the workers.
-    pub fn start(synth: Arc<Synthesizer>, first: u64, count: u64, workers: usize, lookahead: usize) -> Self {
+    pub fn start(
+        synth: Arc<Synthesizer>,
+        first: u64,
+        count: u64,
+        workers: usize,
+        lookahead: usize,
+    ) -> Self {
         let workers = workers.max(1);
         let (sender, receiver) = sync_channel(lookahead.max(workers));
         let handles = (0..workers as u64)
@@ -38,7 +44,13 @@ impl SampleStream {
                 })
             })
             .collect();
-        Self { receiver, pending: BTreeMap::new(), next: first, end: first + count, workers: handles }
+        Self {
+            receiver,
+            pending: BTreeMap::new(),
+            next: first,
+            end: first + count,
+            workers: handles,
+        }
     }
 }
 

@@ -54,6 +54,11 @@ pub struct TrainConfig {
     pub ssf: bool,
     /// Extra weight of heatmap peaks in the map loss (0 = the paper's plain MSE).
     pub heatmap_positive_weight: f64,
+    /// Factor on the heatmap loss before weighting (1 = the paper). A Gaussian
+    /// peak covers a tiny share of the map, so its MSE is ~1e-3 while the pose
+    /// loss is ~1e2 px; the learned σ of eq. 5 closes that gap only after many
+    /// thousand steps, more than a CPU budget has.
+    pub heatmap_loss_scale: f64,
     pub seed: u64,
     /// Synthesis worker threads.
     pub workers: usize,
@@ -82,11 +87,20 @@ impl TrainConfig {
         cfg
     }
 
-    fn net(width: u32, height: u32, encoder: [i64; 5], regression: [i64; 4], fc: [i64; 2], head: PoseHead) -> NetConfig {
+    fn net(
+        width: u32,
+        height: u32,
+        encoder: [i64; 5],
+        decoder: [i64; 4],
+        regression: [i64; 4],
+        fc: [i64; 2],
+        head: PoseHead,
+    ) -> NetConfig {
         NetConfig {
             input_width: width,
             input_height: height,
             encoder_widths: encoder,
+            decoder_widths: decoder,
             regression_widths: regression,
             fc_hidden: fc,
             coord_maps: true,
@@ -103,14 +117,22 @@ impl TrainConfig {
         let (w, h) = (224, 150);
         Self {
             preset: Preset::Quick,
-            net: Self::net(w, h, [8, 16, 32, 64, 128], [128, 128, 256, 256], [256, 64], PoseHead::Heatmap),
+            net: Self::net(
+                w,
+                h,
+                [8, 16, 32, 64, 128],
+                [32, 16, 8, 8],
+                [128, 128, 256, 256],
+                [256, 64],
+                PoseHead::Heatmap,
+            ),
             synthesis: SynthConfig::extended(w, h),
             train_samples: 2000,
             fresh_samples: true,
             val_samples: 200,
-            epochs: 6,
-            finetune_epochs: 2,
-            finetune_samples: 800,
+            epochs: 5,
+            finetune_epochs: 1,
+            finetune_samples: 400,
             batch_size: 8,
             learning_rate: 1e-3,
             finetune_learning_rate: 4e-4,
@@ -119,6 +141,7 @@ impl TrainConfig {
             awl: true,
             ssf: true,
             heatmap_positive_weight: 10.0,
+            heatmap_loss_scale: 1000.0,
             seed,
             workers: 1,
         }
@@ -128,7 +151,15 @@ impl TrainConfig {
         let (w, h) = (448, 300);
         Self {
             preset: Preset::Paper,
-            net: Self::net(w, h, [16, 32, 64, 128, 256], [256, 256, 512, 512], [512, 128], PoseHead::Regression),
+            net: Self::net(
+                w,
+                h,
+                [16, 32, 64, 128, 256],
+                [128, 64, 32, 16],
+                [256, 256, 512, 512],
+                [512, 128],
+                PoseHead::Regression,
+            ),
             synthesis: SynthConfig::paper(w, h),
             train_samples: 5000,
             fresh_samples: false,
@@ -144,6 +175,7 @@ impl TrainConfig {
             awl: true,
             ssf: true,
             heatmap_positive_weight: 0.0,
+            heatmap_loss_scale: 1.0,
             seed,
             workers: 2,
         }

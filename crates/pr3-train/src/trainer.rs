@@ -37,6 +37,8 @@ pub struct TrainReport {
     /// Time the training loop spent waiting for synthesis.
     pub data_wait_s: f64,
     pub steps: usize,
+    /// Mean supervised loss of each epoch.
+    pub epoch_losses: Vec<f64>,
     /// Loss of the last supervised step and the last fine-tuning step.
     pub last_supervised_loss: f64,
     pub last_finetune_loss: Option<f64>,
@@ -47,7 +49,11 @@ pub struct TrainReport {
 
 /// The network configuration for a data set: heatmap count, keypoint geometry and
 /// symmetry come from its annotation.
-pub fn net_config_for(cfg: &TrainConfig, synth: &Synthesizer, symmetry_order: u32) -> Result<NetConfig, TrainError> {
+pub fn net_config_for(
+    cfg: &TrainConfig,
+    synth: &Synthesizer,
+    symmetry_order: u32,
+) -> Result<NetConfig, TrainError> {
     let reference = synth.annotated_points().to_vec();
     let (offsets, distances) = keypoint_geometry(&reference, synth.annotated_pose().theta_deg);
     let net = NetConfig {
@@ -61,33 +67,83 @@ pub fn net_config_for(cfg: &TrainConfig, synth: &Synthesizer, symmetry_order: u3
     Ok(net)
 }
 
-/// The supervised loss of one batch: eq. 2-4 combined by eq. 5 (or summed).
-pub(crate) fn supervised_loss(net: &Pr3Net, awl: &AdaptiveWeights, batch: &Batch, cfg: &TrainConfig) -> Tensor {
-    let with_maps = net.config().auxiliary;
-    let out = net.forward(&batch.images, true, with_maps);
-    let lp = pose_loss(&out.pose, &batch.poses, net.config().symmetry_order);
-    let Some(maps) = out.maps else { return lp };
+/// The supervised task losses of one batch's outputs: pose (eq. 2), and with the
+/// auxiliary branch foreground (eq. 3) and heatmaps (eq. 4).
+pub(crate) fn supervised_terms(
+    pose: &Tensor,
+    maps: Option<&Tensor>,
+    batch: &Batch,
+    cfg: &TrainConfig,
+    symmetry: u32,
+) -> Vec<Tensor> {
+    let lp = pose_loss(pose, &batch.poses, symmetry);
+    let Some(maps) = maps else { return vec![lp] };
     let ls = map_loss(&maps.narrow(1, 0, 1), &batch.masks, 0.0);
-    let lk = map_loss(&maps.narrow(1, 1, batch.heatmaps.size()[1]), &batch.heatmaps, cfg.heatmap_positive_weight);
-    if cfg.awl {
-        awl.combine(&[lp, ls, lk])
+    let lk = map_loss(
+        &maps.narrow(1, 1, batch.heatmaps.size()[1]),
+        &batch.heatmaps,
+        cfg.heatmap_positive_weight,
+    );
+    vec![lp, ls, lk * cfg.heatmap_loss_scale]
+}
+
+/// Combines task losses by the adaptive weighted loss (eq. 5), or sums them.
+pub(crate) fn combine(awl: &AdaptiveWeights, cfg: &TrainConfig, terms: &[Tensor]) -> Tensor {
+    if cfg.awl && terms.len() > 1 {
+        awl.combine(terms)
     } else {
-        lp + ls + lk
+        terms
+            .iter()
+            .fold(Tensor::from(0.0f32).to_device(terms[0].device()), |a, b| {
+                a + b
+            })
     }
+}
+
+/// The supervised loss of one batch.
+pub(crate) fn supervised_loss(
+    net: &Pr3Net,
+    awl: &AdaptiveWeights,
+    batch: &Batch,
+    cfg: &TrainConfig,
+) -> Tensor {
+    let out = net.forward(&batch.images, true, net.config().auxiliary);
+    combine(
+        awl,
+        cfg,
+        &supervised_terms(
+            &out.pose,
+            out.maps.as_ref(),
+            batch,
+            cfg,
+            net.config().symmetry_order,
+        ),
+    )
 }
 
 /// Trains on `dataset` and writes the model folder `out` atomically: everything
 /// goes into a temporary sibling folder that is renamed into place at the end,
 /// so `out` is never half-written.
-pub fn train(dataset: &Dataset, cfg: &TrainConfig, device: Device, out: &Path) -> Result<TrainReport, TrainError> {
+pub fn train(
+    dataset: &Dataset,
+    cfg: &TrainConfig,
+    device: Device,
+    out: &Path,
+) -> Result<TrainReport, TrainError> {
     let started = Instant::now();
     if cfg.batch_size == 0 || cfg.train_samples < cfg.batch_size as u64 {
-        return Err(TrainError::Invalid("batch size must be between 1 and the samples per epoch".into()));
+        return Err(TrainError::Invalid(
+            "batch size must be between 1 and the samples per epoch".into(),
+        ));
     }
     let synth = Arc::new(Synthesizer::new(dataset, cfg.synthesis.clone(), cfg.seed));
     let net_cfg = net_config_for(cfg, &synth, dataset.meta.symmetry_order)?;
     // Fail on unreadable unlabeled images now, not after the supervised stage.
-    let unlabeled = if cfg.ssf && cfg.finetune_epochs > 0 { load_unlabeled(dataset, &net_cfg)? } else { vec![] };
+    let unlabeled = if cfg.ssf && cfg.finetune_epochs > 0 {
+        load_unlabeled(dataset, &net_cfg)?
+    } else {
+        vec![]
+    };
     if cfg.ssf && cfg.finetune_epochs > 0 && unlabeled.is_empty() {
         return Err(TrainError::Invalid(format!(
             "{}: no unlabeled images for fine-tuning (use --no-ssf to train without)",
@@ -105,9 +161,20 @@ pub fn train(dataset: &Dataset, cfg: &TrainConfig, device: Device, out: &Path) -
     let mut step = 0;
     let mut data_wait = Duration::ZERO;
     let mut last_loss = f64::NAN;
+    let mut epoch_losses = Vec::with_capacity(cfg.epochs);
     for epoch in 0..cfg.epochs {
-        let first = if cfg.fresh_samples { epoch as u64 * cfg.train_samples } else { 0 };
-        let mut stream = SampleStream::start(Arc::clone(&synth), first, cfg.train_samples, cfg.workers, LOOKAHEAD);
+        let first = if cfg.fresh_samples {
+            epoch as u64 * cfg.train_samples
+        } else {
+            0
+        };
+        let mut stream = SampleStream::start(
+            Arc::clone(&synth),
+            first,
+            cfg.train_samples,
+            cfg.workers,
+            LOOKAHEAD,
+        );
         let bar = epoch_bar("train", epoch, cfg.epochs, steps_per_epoch as u64);
         let mut running = 0.0;
         for i in 0..steps_per_epoch {
@@ -115,7 +182,13 @@ pub fn train(dataset: &Dataset, cfg: &TrainConfig, device: Device, out: &Path) -
             let samples: Vec<_> = stream.by_ref().take(cfg.batch_size).collect();
             data_wait += wait.elapsed();
             let batch = Batch::new(&samples, device);
-            opt.set_lr(learning_rate(cfg.learning_rate, step, total_steps, total_steps / 50, 0.05));
+            opt.set_lr(learning_rate(
+                cfg.learning_rate,
+                step,
+                total_steps,
+                total_steps / 50,
+                0.05,
+            ));
             let loss = supervised_loss(&net, &awl, &batch, cfg);
             opt.backward_step(&loss);
             last_loss = loss.double_value(&[]);
@@ -125,11 +198,12 @@ pub fn train(dataset: &Dataset, cfg: &TrainConfig, device: Device, out: &Path) -
             bar.set_message(format!("loss {:.4}", running / (i + 1) as f64));
         }
         bar.finish_and_clear();
+        epoch_losses.push(running / steps_per_epoch.max(1) as f64);
         eprintln!(
             "train epoch {}/{}: loss {:.4}, {:.0} s elapsed",
             epoch + 1,
             cfg.epochs,
-            running / steps_per_epoch.max(1) as f64,
+            epoch_losses[epoch],
             started.elapsed().as_secs_f64()
         );
     }
@@ -154,6 +228,7 @@ pub fn train(dataset: &Dataset, cfg: &TrainConfig, device: Device, out: &Path) -
         finetune_s,
         data_wait_s: data_wait.as_secs_f64(),
         steps: step,
+        epoch_losses,
         last_supervised_loss: last_loss,
         last_finetune_loss,
         awl_sigmas: awl.sigmas(),
@@ -165,11 +240,22 @@ pub fn train(dataset: &Dataset, cfg: &TrainConfig, device: Device, out: &Path) -
 }
 
 /// Metrics on the held-back synthetic split, at 448×300 scale.
-pub fn validate(net: &Pr3Net, synth: &Arc<Synthesizer>, cfg: &TrainConfig, device: Device) -> PoseMetrics {
+pub fn validate(
+    net: &Pr3Net,
+    synth: &Arc<Synthesizer>,
+    cfg: &TrainConfig,
+    device: Device,
+) -> PoseMetrics {
     let input = (cfg.net.input_width, cfg.net.input_height);
     let symmetry = net.config().symmetry_order;
     let mut errors = Vec::with_capacity(cfg.val_samples as usize);
-    let stream = SampleStream::start(Arc::clone(synth), VALIDATION_OFFSET, cfg.val_samples, cfg.workers, LOOKAHEAD);
+    let stream = SampleStream::start(
+        Arc::clone(synth),
+        VALIDATION_OFFSET,
+        cfg.val_samples,
+        cfg.workers,
+        LOOKAHEAD,
+    );
     let samples: Vec<_> = stream.collect();
     for chunk in samples.chunks(16) {
         let batch = Batch::new(chunk, device);
@@ -181,13 +267,24 @@ pub fn validate(net: &Pr3Net, synth: &Arc<Synthesizer>, cfg: &TrainConfig, devic
     PoseMetrics::aggregate(&errors).expect("validation split is not empty")
 }
 
-fn write_model_dir(out: &Path, checkpoint: &Checkpoint, vs: &nn::VarStore, report: &TrainReport) -> Result<(), TrainError> {
+fn write_model_dir(
+    out: &Path,
+    checkpoint: &Checkpoint,
+    vs: &nn::VarStore,
+    report: &TrainReport,
+) -> Result<(), TrainError> {
     let io = |path: &Path| {
         let path = path.to_path_buf();
         move |source| TrainError::Io { path, source }
     };
-    let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "model".into());
-    let parent = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let name = out
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "model".into());
+    let parent = out
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     std::fs::create_dir_all(parent).map_err(io(parent))?;
     let staging = parent.join(format!(".{name}.partial-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&staging);

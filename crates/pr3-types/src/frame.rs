@@ -13,7 +13,11 @@ pub struct GrayFrame {
 impl GrayFrame {
     /// A frame of `width`×`height` filled with `value`.
     pub fn filled(width: u32, height: u32, value: f32) -> Self {
-        Self { width, height, data: vec![value; (width * height) as usize] }
+        Self {
+            width,
+            height,
+            data: vec![value; (width * height) as usize],
+        }
     }
 
     /// Converts an image to grayscale and resizes it to `width`×`height` with a
@@ -26,7 +30,11 @@ impl GrayFrame {
         } else {
             image::imageops::resize(&gray, width, height, FilterType::Triangle)
         };
-        Self { width, height, data: resized.into_raw() }
+        Self {
+            width,
+            height,
+            data: resized.into_raw(),
+        }
     }
 
     /// The value at integer pixel (x, y).
@@ -100,7 +108,11 @@ mod tests {
 
     #[test]
     fn bilinear_sampling_at_centres_and_between() {
-        let f = GrayFrame { width: 2, height: 1, data: vec![0.0, 1.0] };
+        let f = GrayFrame {
+            width: 2,
+            height: 1,
+            data: vec![0.0, 1.0],
+        };
         assert_eq!(f.sample_reflect(0.5, 0.5), 0.0);
         assert_eq!(f.sample_reflect(1.5, 0.5), 1.0);
         assert!((f.sample_reflect(1.0, 0.5) - 0.5).abs() < 1e-6);

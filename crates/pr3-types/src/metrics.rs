@@ -21,7 +21,12 @@ pub struct PoseErrors {
 impl PoseErrors {
     /// Measures a prediction against the truth, both in native pixels of an image of
     /// `native` size (width, height).
-    pub fn measure(predicted: &ImagePose, truth: &ImagePose, native: (u32, u32), symmetry: u32) -> Self {
+    pub fn measure(
+        predicted: &ImagePose,
+        truth: &ImagePose,
+        native: (u32, u32),
+        symmetry: u32,
+    ) -> Self {
         let sx = METRIC_SCALE.0 as f64 / native.0 as f64;
         let sy = METRIC_SCALE.1 as f64 / native.1 as f64;
         let du = (predicted.u - truth.u) * sx;
@@ -84,10 +89,22 @@ mod tests {
     #[test]
     fn aggregates_hand_computed_set() {
         let errors = [
-            PoseErrors { position_px: 1.0, angle_deg: 2.0 },
-            PoseErrors { position_px: 3.0, angle_deg: 4.0 },
-            PoseErrors { position_px: 11.0, angle_deg: 0.0 },
-            PoseErrors { position_px: 1.0, angle_deg: 30.0 },
+            PoseErrors {
+                position_px: 1.0,
+                angle_deg: 2.0,
+            },
+            PoseErrors {
+                position_px: 3.0,
+                angle_deg: 4.0,
+            },
+            PoseErrors {
+                position_px: 11.0,
+                angle_deg: 0.0,
+            },
+            PoseErrors {
+                position_px: 1.0,
+                angle_deg: 30.0,
+            },
         ];
         let m = PoseMetrics::aggregate(&errors).unwrap();
         assert_eq!(m.n, 4);

@@ -17,26 +17,31 @@ pub struct AuxiliaryBranch {
 impl AuxiliaryBranch {
     pub fn new(path: &nn::Path, config: &NetConfig) -> Self {
         let w = config.encoder_widths;
-        // Decoder block k up-samples to encoder block (4 - k)'s size and ends with its width.
+        // Decoder block k up-samples to encoder block (3 - k)'s size and takes its skip.
         let mut input = w[4];
         let blocks = (0..4)
             .map(|k| {
                 let skip = w[3 - k];
+                let width = config.decoder_widths[k];
                 let p = path / format!("block{}", k + 1);
                 let block = [
-                    ConvBnRelu::new(&(&p / "conv1"), input + skip, skip, 1),
-                    ConvBnRelu::new(&(&p / "conv2"), skip, skip, 1),
-                    ConvBnRelu::new(&(&p / "conv3"), skip, skip, 1),
+                    ConvBnRelu::new(&(&p / "conv1"), input + skip, width, 1),
+                    ConvBnRelu::new(&(&p / "conv2"), width, width, 1),
+                    ConvBnRelu::new(&(&p / "conv3"), width, width, 1),
                 ];
-                input = skip;
+                input = width;
                 block
             })
             .collect();
-        let cfg = nn::ConvConfig { padding: 1, ..Default::default() };
+        let last = config.decoder_widths[3];
+        let cfg = nn::ConvConfig {
+            padding: 1,
+            ..Default::default()
+        };
         Self {
             blocks,
-            cbam: Cbam::new(&(path / "cbam"), w[0]),
-            head: nn::conv2d(path / "head", w[0], 1 + config.heatmaps as i64, 3, cfg),
+            cbam: Cbam::new(&(path / "cbam"), last),
+            head: nn::conv2d(path / "head", last, 1 + config.heatmaps as i64, 3, cfg),
         }
     }
 

@@ -19,7 +19,10 @@ impl Encoder {
             .enumerate()
             .map(|(i, &width)| {
                 let p = path / format!("block{}", i + 1);
-                let block = (ConvBnRelu::new(&(&p / "conv1"), input, width, 1), ConvBnRelu::new(&(&p / "conv2"), width, width, 1));
+                let block = (
+                    ConvBnRelu::new(&(&p / "conv1"), input, width, 1),
+                    ConvBnRelu::new(&(&p / "conv2"), width, width, 1),
+                );
                 input = width;
                 block
             })

@@ -7,8 +7,12 @@ use tch::{Kind, Tensor};
 /// columns and H for rows), so both run over (0, 1].
 pub fn coordinate_maps(height: i64, width: i64, device: tch::Device) -> (Tensor, Tensor) {
     let opts = (Kind::Float, device);
-    let cu = (Tensor::arange_start(1, width + 1, opts) / width as f64).view([1, 1, 1, width]).expand([1, 1, height, width], false);
-    let cv = (Tensor::arange_start(1, height + 1, opts) / height as f64).view([1, 1, height, 1]).expand([1, 1, height, width], false);
+    let cu = (Tensor::arange_start(1, width + 1, opts) / width as f64)
+        .view([1, 1, 1, width])
+        .expand([1, 1, height, width], false);
+    let cv = (Tensor::arange_start(1, height + 1, opts) / height as f64)
+        .view([1, 1, height, 1])
+        .expand([1, 1, height, width], false);
     (cu, cv)
 }
 
@@ -21,8 +25,20 @@ pub fn fuse(images: &Tensor, coord_maps: bool) -> Tensor {
     let size = images.size();
     let (n, h, w) = (size[0], size[2], size[3]);
     let (cu, cv) = coordinate_maps(h, w, images.device());
-    let (cu, cv) = (cu.expand([n, 1, h, w], false), cv.expand([n, 1, h, w], false));
-    Tensor::cat(&[images.shallow_clone(), images * &cu, images + &cu, images * &cv, images + &cv], 1)
+    let (cu, cv) = (
+        cu.expand([n, 1, h, w], false),
+        cv.expand([n, 1, h, w], false),
+    );
+    Tensor::cat(
+        &[
+            images.shallow_clone(),
+            images * &cu,
+            images + &cu,
+            images * &cv,
+            images + &cv,
+        ],
+        1,
+    )
 }
 
 #[cfg(test)]
