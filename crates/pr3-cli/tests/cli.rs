@@ -51,17 +51,27 @@ fn train_refuses_a_bad_data_set_and_writes_no_model() {
         "{err}"
     );
 
-    std::fs::write(
-        Path::new(&data).join("unlabeled/000000.png"),
-        b"not an image",
-    )
-    .unwrap();
+    toy(Path::new(&data));
     std::fs::write(Path::new(&data).join("annotated/label.json"), b"{oops").unwrap();
     let (ok, _, err) = pr3(&["train", "--dataset", &data, "--out", &model_arg]);
     assert!(
         !ok && err.contains("label.json") && err.contains("does not parse"),
         "{err}"
     );
+
+    // A non-image among the unlabeled images is found before any training step.
+    toy(Path::new(&data));
+    std::fs::write(
+        Path::new(&data).join("unlabeled/000001.png"),
+        b"not an image",
+    )
+    .unwrap();
+    let (ok, _, err) = pr3(&["train", "--dataset", &data, "--out", &model_arg]);
+    assert!(
+        !ok && err.contains("000001.png") && err.contains("not a readable image"),
+        "{err}"
+    );
+    assert!(!model.exists(), "no model folder after a failed run");
 }
 
 #[test]
@@ -75,4 +85,70 @@ fn predict_and_eval_refuse_bad_files() {
     );
     let (ok, _, err) = pr3(&["eval", "--model", &missing_model, "--dataset", "."]);
     assert!(!ok && err.contains("model folder not found"), "{err}");
+}
+
+/// An untrained but complete model folder for the toy data set (no training steps).
+fn untrained_model(data: &Path, out: &Path) {
+    let dataset = pr3_synth::Dataset::load(data).unwrap();
+    let mut cfg =
+        pr3_train::TrainConfig::preset(pr3_train::Preset::Quick, pr3_train::Ablation::default(), 1);
+    cfg.net.input_width = 64;
+    cfg.net.input_height = 48;
+    cfg.synthesis = pr3_synth::SynthConfig::extended(64, 48);
+    cfg.epochs = 0;
+    cfg.ssf = false;
+    cfg.val_samples = 4;
+    pr3_train::train(&dataset, &cfg, tch::Device::Cpu, out).unwrap();
+}
+
+#[test]
+fn predict_writes_native_csv_and_refuses_non_images() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = toy(&tmp.path().join("toy"));
+    let model = tmp.path().join("model");
+    untrained_model(Path::new(&data), &model);
+    let model = model.to_string_lossy().into_owned();
+    let good = format!("{data}/test/000000.png");
+    let preds = tmp.path().join("preds.csv");
+    let preds_arg = preds.to_string_lossy().into_owned();
+
+    let bad = tmp.path().join("notes.txt");
+    std::fs::write(&bad, "not an image").unwrap();
+    let (ok, _, err) = pr3(&[
+        "predict",
+        "--model",
+        &model,
+        "--images",
+        &good,
+        bad.to_str().unwrap(),
+        "--out",
+        &preds_arg,
+    ]);
+    assert!(
+        !ok && err.contains("notes.txt") && err.contains("not a readable image"),
+        "{err}"
+    );
+    assert!(!preds.exists(), "no predictions file after a failed run");
+
+    let (ok, _, err) = pr3(&[
+        "predict", "--model", &model, "--images", &good, "--out", &preds_arg,
+    ]);
+    assert!(ok, "{err}");
+    let text = std::fs::read_to_string(&preds).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines[0], "file,u,v,theta_deg");
+    assert!(lines[1].starts_with("000000.png,"), "{}", lines[1]);
+    assert_eq!(lines.len(), 2);
+
+    let (ok, out, err) = pr3(&["eval", "--model", &model, "--dataset", &data, "--json"]);
+    assert!(ok, "{err}");
+    assert_eq!(out.lines().count(), 1, "exactly one line: {out}");
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    for key in ["ape", "aae", "sr", "n", "fps"] {
+        assert!(
+            v.get(key).is_some_and(|x| x.is_number()),
+            "{key} missing in {out}"
+        );
+    }
+    assert_eq!(v["n"], 2);
 }

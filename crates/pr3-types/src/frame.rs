@@ -49,43 +49,36 @@ impl GrayFrame {
     #[inline]
     pub fn sample_reflect(&self, x: f32, y: f32) -> f32 {
         let (w, h) = (self.width as i64, self.height as i64);
-        let fx = x - 0.5;
-        let fy = y - 0.5;
-        let x0 = fx.floor();
-        let y0 = fy.floor();
-        let ax = fx - x0;
-        let ay = fy - y0;
-        let (x0, y0) = (x0 as i64, y0 as i64);
-        let px = |i: i64| reflect(i, w) as usize;
-        let py = |j: i64| reflect(j, h) as usize;
-        let stride = self.width as usize;
-        let (xa, xb, ya, yb) = (px(x0), px(x0 + 1), py(y0), py(y0 + 1));
-        let top = self.data[ya * stride + xa] * (1.0 - ax) + self.data[ya * stride + xb] * ax;
-        let bottom = self.data[yb * stride + xa] * (1.0 - ax) + self.data[yb * stride + xb] * ax;
-        top * (1.0 - ay) + bottom * ay
+        bilinear(x, y, |i, j| {
+            self.data[(reflect(j, h) * w + reflect(i, w)) as usize]
+        })
     }
 
     /// Samples bilinearly, with zero outside the image (for masks and heatmaps).
     #[inline]
     pub fn sample_zero(&self, x: f32, y: f32) -> f32 {
-        let fx = x - 0.5;
-        let fy = y - 0.5;
-        let x0 = fx.floor();
-        let y0 = fy.floor();
-        let ax = fx - x0;
-        let ay = fy - y0;
-        let (x0, y0) = (x0 as i64, y0 as i64);
-        let get = |i: i64, j: i64| -> f32 {
-            if i < 0 || j < 0 || i >= self.width as i64 || j >= self.height as i64 {
+        let (w, h) = (self.width as i64, self.height as i64);
+        bilinear(x, y, |i, j| {
+            if i < 0 || j < 0 || i >= w || j >= h {
                 0.0
             } else {
-                self.data[(j as usize) * self.width as usize + i as usize]
+                self.data[(j * w + i) as usize]
             }
-        };
-        let top = get(x0, y0) * (1.0 - ax) + get(x0 + 1, y0) * ax;
-        let bottom = get(x0, y0 + 1) * (1.0 - ax) + get(x0 + 1, y0 + 1) * ax;
-        top * (1.0 - ay) + bottom * ay
+        })
     }
+}
+
+/// Bilinear interpolation at continuous coordinates (pixel centres at integer +
+/// 0.5) of the pixel values that `get(column, row)` returns.
+#[inline]
+fn bilinear(x: f32, y: f32, get: impl Fn(i64, i64) -> f32) -> f32 {
+    let (fx, fy) = (x - 0.5, y - 0.5);
+    let (x0, y0) = (fx.floor(), fy.floor());
+    let (ax, ay) = (fx - x0, fy - y0);
+    let (i, j) = (x0 as i64, y0 as i64);
+    let top = get(i, j) * (1.0 - ax) + get(i + 1, j) * ax;
+    let bottom = get(i, j + 1) * (1.0 - ax) + get(i + 1, j + 1) * ax;
+    top * (1.0 - ay) + bottom * ay
 }
 
 /// Reflects an index into [0, n) (mirror without repeating the edge pixel twice).
