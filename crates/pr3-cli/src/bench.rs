@@ -49,21 +49,12 @@ pub fn run(args: BenchArgs) -> Result<()> {
     }
     let device = crate::commands::device(args.device)?;
     let matmul = matmul_gflops(device);
-    println!(
-        "matmul: {matmul:.1} GFLOP/s (fp32 1024x1024, {} threads)",
-        tch::get_num_threads()
-    );
+    println!("matmul: {matmul:.1} GFLOP/s (fp32 1024x1024, {} threads)", tch::get_num_threads());
     if let Some(model) = args.model {
-        let (checkpoint, vs, net) =
-            pr3_net::load_checkpoint(&model, device).context("cannot load the model")?;
+        let (checkpoint, vs, net) = pr3_net::load_checkpoint(&model, device).context("cannot load the model")?;
         let flops = forward_flops(&net);
         let input = Tensor::rand(
-            [
-                1,
-                1,
-                checkpoint.net.input_height as i64,
-                checkpoint.net.input_width as i64,
-            ],
+            [1, 1, checkpoint.net.input_height as i64, checkpoint.net.input_width as i64],
             (Kind::Float, device),
         );
         let _ = estimate_input_frame(&net, &input);
@@ -127,10 +118,8 @@ fn forward_flops(net: &Pr3Net) -> f64 {
         cin = width;
     }
     let flat = (c.regression_widths[3] as f64) * rh * rw;
-    total += 2.0
-        * (flat * c.fc_hidden[0] as f64
-            + (c.fc_hidden[0] * c.fc_hidden[1]) as f64
-            + c.fc_hidden[1] as f64 * 3.0);
+    total +=
+        2.0 * (flat * c.fc_hidden[0] as f64 + (c.fc_hidden[0] * c.fc_hidden[1]) as f64 + c.fc_hidden[1] as f64 * 3.0);
     if head_heatmap {
         let mut input = c.encoder_widths[4];
         for k in 0..4 {

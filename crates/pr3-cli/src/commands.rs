@@ -69,12 +69,8 @@ pub fn train(args: TrainArgs) -> Result<()> {
         PresetArg::Quick => Preset::Quick,
         PresetArg::Paper => Preset::Paper,
     };
-    let ablation = Ablation {
-        no_coord_maps: args.no_coord_maps,
-        no_aux: args.no_aux,
-        no_awl: args.no_awl,
-        no_ssf: args.no_ssf,
-    };
+    let ablation =
+        Ablation { no_coord_maps: args.no_coord_maps, no_aux: args.no_aux, no_awl: args.no_awl, no_ssf: args.no_ssf };
     let mut cfg = TrainConfig::preset(preset, ablation, args.seed);
     if let Some(head) = args.head {
         if matches!(head, HeadArg::Heatmap) && args.no_aux {
@@ -121,29 +117,14 @@ fn synthesis_for(s: SynthesisArg, cfg: &TrainConfig) -> SynthConfig {
     }
 }
 
-pub fn eval(
-    model: &Path,
-    dataset: &Path,
-    json: bool,
-    details: Option<&Path>,
-    device_arg: DeviceArg,
-) -> Result<()> {
+pub fn eval(model: &Path, dataset: &Path, json: bool, details: Option<&Path>, device_arg: DeviceArg) -> Result<()> {
     let estimator = Estimator::load(model, device(device_arg)?).context("cannot load the model")?;
     let symmetry = estimator.checkpoint().net.symmetry_order;
     let report = evaluate_test_split(&estimator, dataset, symmetry).context("evaluation failed")?;
     let m = report.metrics;
     if let Some(path) = details {
-        let mut w = csv::Writer::from_path(path)
-            .with_context(|| format!("cannot write {}", path.display()))?;
-        w.write_record([
-            "file",
-            "u",
-            "v",
-            "theta_deg",
-            "pos_err_px448",
-            "ang_err_deg",
-            "success",
-        ])?;
+        let mut w = csv::Writer::from_path(path).with_context(|| format!("cannot write {}", path.display()))?;
+        w.write_record(["file", "u", "v", "theta_deg", "pos_err_px448", "ang_err_deg", "success"])?;
         for (item, p, e) in &report.items {
             w.write_record([
                 item.file.clone(),
@@ -169,45 +150,26 @@ pub fn eval(
     Ok(())
 }
 
-pub fn predict(
-    model: &Path,
-    images: &[PathBuf],
-    out: Option<&Path>,
-    device_arg: DeviceArg,
-) -> Result<()> {
+pub fn predict(model: &Path, images: &[PathBuf], out: Option<&Path>, device_arg: DeviceArg) -> Result<()> {
     let estimator = Estimator::load(model, device(device_arg)?).context("cannot load the model")?;
     // Read everything first: a bad file fails the command before anything is written.
-    let decoded = images
-        .iter()
-        .map(|p| read_image(p))
-        .collect::<Result<Vec<_>, _>>()?;
+    let decoded = images.iter().map(|p| read_image(p)).collect::<Result<Vec<_>, _>>()?;
     let mut text = String::from("file,u,v,theta_deg\n");
     for (path, image) in images.iter().zip(&decoded) {
         let pose = estimator.estimate(std::slice::from_ref(image))[0];
-        let name = path
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
+        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         if name.contains([',', '"', '\n']) {
-            bail!(
-                "{}: file name contains a character that CSV would have to quote",
-                path.display()
-            );
+            bail!("{}: file name contains a character that CSV would have to quote", path.display());
         }
-        text.push_str(&format!(
-            "{name},{:.4},{:.4},{:.4}\n",
-            pose.u, pose.v, pose.theta_deg
-        ));
+        text.push_str(&format!("{name},{:.4},{:.4},{:.4}\n", pose.u, pose.v, pose.theta_deg));
     }
     match out {
         None => std::io::stdout().write_all(text.as_bytes())?,
         Some(path) => {
             // Temporary file then rename: never a half-written predictions file.
             let tmp = path.with_extension("csv.partial");
-            std::fs::write(&tmp, &text)
-                .with_context(|| format!("cannot write {}", tmp.display()))?;
-            std::fs::rename(&tmp, path)
-                .with_context(|| format!("cannot write {}", path.display()))?;
+            std::fs::write(&tmp, &text).with_context(|| format!("cannot write {}", tmp.display()))?;
+            std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))?;
         }
     }
     Ok(())
@@ -226,17 +188,12 @@ pub fn synth(
         PresetArg::Paper => Preset::Paper,
     };
     let cfg = TrainConfig::preset(preset, Ablation::default(), seed);
-    let synth_cfg = synthesis
-        .map(|s| synthesis_for(s, &cfg))
-        .unwrap_or_else(|| cfg.synthesis.clone());
+    let synth_cfg = synthesis.map(|s| synthesis_for(s, &cfg)).unwrap_or_else(|| cfg.synthesis.clone());
     let dataset = Dataset::load(dataset).context("cannot load the data set")?;
     let synth = Synthesizer::new(&dataset, synth_cfg, seed);
     let samples: Vec<_> = (0..n).map(|i| (i, synth.sample(i))).collect();
     let written = pr3_synth::write::write_samples(out, samples.iter().map(|(i, s)| (*i, s)))
         .with_context(|| format!("cannot write samples to {}", out.display()))?;
-    eprintln!(
-        "wrote {written} samples to {} (image, _mask, _overlay PNGs and labels.csv)",
-        out.display()
-    );
+    eprintln!("wrote {written} samples to {} (image, _mask, _overlay PNGs and labels.csv)", out.display());
     Ok(())
 }

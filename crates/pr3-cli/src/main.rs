@@ -107,27 +107,13 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Train(args) => commands::train(args),
-        Command::Eval {
-            model,
-            dataset,
-            json,
-            details,
-            device,
-        } => commands::eval(&model, &dataset, json, details.as_deref(), device),
-        Command::Predict {
-            model,
-            images,
-            out,
-            device,
-        } => commands::predict(&model, &images, out.as_deref(), device),
-        Command::Synth {
-            dataset,
-            out,
-            n,
-            preset,
-            synthesis,
-            seed,
-        } => commands::synth(&dataset, &out, n, preset, synthesis, seed),
+        Command::Eval { model, dataset, json, details, device } => {
+            commands::eval(&model, &dataset, json, details.as_deref(), device)
+        }
+        Command::Predict { model, images, out, device } => commands::predict(&model, &images, out.as_deref(), device),
+        Command::Synth { dataset, out, n, preset, synthesis, seed } => {
+            commands::synth(&dataset, &out, n, preset, synthesis, seed)
+        }
         Command::Bench(args) => bench::run(args),
     };
     match result {

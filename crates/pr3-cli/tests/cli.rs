@@ -5,10 +5,7 @@ use std::path::Path;
 use std::process::Command;
 
 fn pr3(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_pr3"))
-        .args(args)
-        .output()
-        .expect("pr3 runs");
+    let out = Command::new(env!("CARGO_BIN_EXE_pr3")).args(args).output().expect("pr3 runs");
     (
         out.status.success(),
         String::from_utf8_lossy(&out.stdout).into_owned(),
@@ -33,44 +30,22 @@ fn train_refuses_a_bad_data_set_and_writes_no_model() {
         .unwrap();
     let (ok, _, err) = pr3(&["train", "--dataset", &data, "--out", &model_arg]);
     assert!(!ok);
-    assert!(
-        err.contains("mask.png") && err.contains("mask is empty"),
-        "{err}"
-    );
+    assert!(err.contains("mask.png") && err.contains("mask is empty"), "{err}");
     assert!(!model.exists(), "no model folder after a failed run");
 
-    let (ok, _, err) = pr3(&[
-        "train",
-        "--dataset",
-        "/nonexistent/data",
-        "--out",
-        &model_arg,
-    ]);
-    assert!(
-        !ok && err.contains("/nonexistent/data") && err.contains("not found"),
-        "{err}"
-    );
+    let (ok, _, err) = pr3(&["train", "--dataset", "/nonexistent/data", "--out", &model_arg]);
+    assert!(!ok && err.contains("/nonexistent/data") && err.contains("not found"), "{err}");
 
     toy(Path::new(&data));
     std::fs::write(Path::new(&data).join("annotated/label.json"), b"{oops").unwrap();
     let (ok, _, err) = pr3(&["train", "--dataset", &data, "--out", &model_arg]);
-    assert!(
-        !ok && err.contains("label.json") && err.contains("does not parse"),
-        "{err}"
-    );
+    assert!(!ok && err.contains("label.json") && err.contains("does not parse"), "{err}");
 
     // A non-image among the unlabeled images is found before any training step.
     toy(Path::new(&data));
-    std::fs::write(
-        Path::new(&data).join("unlabeled/000001.png"),
-        b"not an image",
-    )
-    .unwrap();
+    std::fs::write(Path::new(&data).join("unlabeled/000001.png"), b"not an image").unwrap();
     let (ok, _, err) = pr3(&["train", "--dataset", &data, "--out", &model_arg]);
-    assert!(
-        !ok && err.contains("000001.png") && err.contains("not a readable image"),
-        "{err}"
-    );
+    assert!(!ok && err.contains("000001.png") && err.contains("not a readable image"), "{err}");
     assert!(!model.exists(), "no model folder after a failed run");
 }
 
@@ -79,10 +54,7 @@ fn predict_and_eval_refuse_bad_files() {
     let tmp = tempfile::tempdir().unwrap();
     let missing_model = tmp.path().join("no-model").to_string_lossy().into_owned();
     let (ok, _, err) = pr3(&["predict", "--model", &missing_model, "--images", "x.png"]);
-    assert!(
-        !ok && err.contains("no-model") && err.contains("model folder not found"),
-        "{err}"
-    );
+    assert!(!ok && err.contains("no-model") && err.contains("model folder not found"), "{err}");
     let (ok, _, err) = pr3(&["eval", "--model", &missing_model, "--dataset", "."]);
     assert!(!ok && err.contains("model folder not found"), "{err}");
 }
@@ -90,8 +62,7 @@ fn predict_and_eval_refuse_bad_files() {
 /// An untrained but complete model folder for the toy data set (no training steps).
 fn untrained_model(data: &Path, out: &Path) {
     let dataset = pr3_synth::Dataset::load(data).unwrap();
-    let mut cfg =
-        pr3_train::TrainConfig::preset(pr3_train::Preset::Quick, pr3_train::Ablation::default(), 1);
+    let mut cfg = pr3_train::TrainConfig::preset(pr3_train::Preset::Quick, pr3_train::Ablation::default(), 1);
     cfg.net.input_width = 64;
     cfg.net.input_height = 48;
     cfg.synthesis = pr3_synth::SynthConfig::extended(64, 48);
@@ -114,25 +85,12 @@ fn predict_writes_native_csv_and_refuses_non_images() {
 
     let bad = tmp.path().join("notes.txt");
     std::fs::write(&bad, "not an image").unwrap();
-    let (ok, _, err) = pr3(&[
-        "predict",
-        "--model",
-        &model,
-        "--images",
-        &good,
-        bad.to_str().unwrap(),
-        "--out",
-        &preds_arg,
-    ]);
-    assert!(
-        !ok && err.contains("notes.txt") && err.contains("not a readable image"),
-        "{err}"
-    );
+    let (ok, _, err) =
+        pr3(&["predict", "--model", &model, "--images", &good, bad.to_str().unwrap(), "--out", &preds_arg]);
+    assert!(!ok && err.contains("notes.txt") && err.contains("not a readable image"), "{err}");
     assert!(!preds.exists(), "no predictions file after a failed run");
 
-    let (ok, _, err) = pr3(&[
-        "predict", "--model", &model, "--images", &good, "--out", &preds_arg,
-    ]);
+    let (ok, _, err) = pr3(&["predict", "--model", &model, "--images", &good, "--out", &preds_arg]);
     assert!(ok, "{err}");
     let text = std::fs::read_to_string(&preds).unwrap();
     let lines: Vec<&str> = text.lines().collect();
@@ -145,10 +103,7 @@ fn predict_writes_native_csv_and_refuses_non_images() {
     assert_eq!(out.lines().count(), 1, "exactly one line: {out}");
     let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
     for key in ["ape", "aae", "sr", "n", "fps"] {
-        assert!(
-            v.get(key).is_some_and(|x| x.is_number()),
-            "{key} missing in {out}"
-        );
+        assert!(v.get(key).is_some_and(|x| x.is_number()), "{key} missing in {out}");
     }
     assert_eq!(v["n"], 2);
 }

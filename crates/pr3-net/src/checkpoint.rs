@@ -29,27 +29,15 @@ pub struct Checkpoint {
 impl Checkpoint {
     /// A checkpoint description for `net`.
     pub fn new(net: NetConfig, dataset: String, native_size: (u32, u32)) -> Self {
-        Self {
-            format: FORMAT.into(),
-            net,
-            dataset,
-            native_size,
-        }
+        Self { format: FORMAT.into(), net, dataset, native_size }
     }
 }
 
 /// Writes `config.json` and `model.safetensors` into `dir` (which must exist).
-pub fn save_checkpoint(
-    dir: &Path,
-    checkpoint: &Checkpoint,
-    vs: &nn::VarStore,
-) -> Result<(), NetError> {
+pub fn save_checkpoint(dir: &Path, checkpoint: &Checkpoint, vs: &nn::VarStore) -> Result<(), NetError> {
     let config_path = dir.join(CONFIG_FILE);
     let json = serde_json::to_string_pretty(checkpoint).expect("config serialises");
-    std::fs::write(&config_path, json).map_err(|source| NetError::Io {
-        path: config_path,
-        source,
-    })?;
+    std::fs::write(&config_path, json).map_err(|source| NetError::Io { path: config_path, source })?;
     vs.save(dir.join(WEIGHTS_FILE))?;
     Ok(())
 }
@@ -57,35 +45,22 @@ pub fn save_checkpoint(
 /// Reads `config.json` of a model folder.
 pub fn read_checkpoint(dir: &Path) -> Result<Checkpoint, NetError> {
     if !dir.is_dir() {
-        return Err(NetError::Unreadable {
-            path: dir.into(),
-            what: "model folder not found".into(),
-        });
+        return Err(NetError::Unreadable { path: dir.into(), what: "model folder not found".into() });
     }
     let path = dir.join(CONFIG_FILE);
-    let text = std::fs::read_to_string(&path).map_err(|e| NetError::Unreadable {
-        path: path.clone(),
-        what: format!("cannot read model config ({e})"),
-    })?;
-    let checkpoint: Checkpoint = serde_json::from_str(&text).map_err(|e| NetError::Unreadable {
-        path: path.clone(),
-        what: format!("not a PR3Net model config ({e})"),
-    })?;
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| NetError::Unreadable { path: path.clone(), what: format!("cannot read model config ({e})") })?;
+    let checkpoint: Checkpoint = serde_json::from_str(&text)
+        .map_err(|e| NetError::Unreadable { path: path.clone(), what: format!("not a PR3Net model config ({e})") })?;
     if checkpoint.format != FORMAT {
-        return Err(NetError::Mismatch {
-            path,
-            what: format!("format {:?}, expected {FORMAT:?}", checkpoint.format),
-        });
+        return Err(NetError::Mismatch { path, what: format!("format {:?}, expected {FORMAT:?}", checkpoint.format) });
     }
     checkpoint.net.validate()?;
     Ok(checkpoint)
 }
 
 /// Loads a model folder onto `device`: config, network, then the checked weights.
-pub fn load_checkpoint(
-    dir: &Path,
-    device: Device,
-) -> Result<(Checkpoint, nn::VarStore, Pr3Net), NetError> {
+pub fn load_checkpoint(dir: &Path, device: Device) -> Result<(Checkpoint, nn::VarStore, Pr3Net), NetError> {
     let checkpoint = read_checkpoint(dir)?;
     let mut vs = nn::VarStore::new(device);
     let net = Pr3Net::new(&vs.root(), &checkpoint.net);
@@ -96,25 +71,13 @@ pub fn load_checkpoint(
 /// Checks a safetensors file against the variables of `vs` (names and shapes; the
 /// file may hold training-only extras such as loss weights) and loads it.
 pub fn load_weights(vs: &mut nn::VarStore, path: &Path) -> Result<(), NetError> {
-    let mismatch = |what: String| NetError::Mismatch {
-        path: PathBuf::from(path),
-        what,
-    };
-    let bytes = std::fs::read(path).map_err(|e| NetError::Unreadable {
-        path: path.into(),
-        what: format!("cannot read weights ({e})"),
-    })?;
-    let (_, metadata) =
-        safetensors::SafeTensors::read_metadata(&bytes).map_err(|e| NetError::Unreadable {
-            path: path.into(),
-            what: format!("not a safetensors file ({e:?})"),
-        })?;
+    let mismatch = |what: String| NetError::Mismatch { path: PathBuf::from(path), what };
+    let bytes = std::fs::read(path)
+        .map_err(|e| NetError::Unreadable { path: path.into(), what: format!("cannot read weights ({e})") })?;
+    let (_, metadata) = safetensors::SafeTensors::read_metadata(&bytes)
+        .map_err(|e| NetError::Unreadable { path: path.into(), what: format!("not a safetensors file ({e:?})") })?;
     let stored = metadata.tensors();
-    let mut expected: Vec<(String, Vec<i64>)> = vs
-        .variables()
-        .into_iter()
-        .map(|(k, t)| (k, t.size()))
-        .collect();
+    let mut expected: Vec<(String, Vec<i64>)> = vs.variables().into_iter().map(|(k, t)| (k, t.size())).collect();
     expected.sort();
     for (name, shape) in &expected {
         let Some(info) = stored.get(name) else {

@@ -63,26 +63,18 @@ impl NetConfig {
             )));
         }
         if self.head == PoseHead::Heatmap && !self.auxiliary {
-            return Err(NetError::InvalidConfig(
-                "the heatmap head needs the auxiliary branch".into(),
-            ));
+            return Err(NetError::InvalidConfig("the heatmap head needs the auxiliary branch".into()));
         }
         if self.head == PoseHead::Heatmap && self.heatmaps < 2 {
-            return Err(NetError::InvalidConfig(
-                "the heatmap head needs at least one keypoint".into(),
-            ));
+            return Err(NetError::InvalidConfig("the heatmap head needs at least one keypoint".into()));
         }
         if self.keypoint_offsets_deg.len() != self.heatmaps.saturating_sub(1)
             || self.keypoint_distances_px.len() != self.keypoint_offsets_deg.len()
         {
-            return Err(NetError::InvalidConfig(
-                "keypoint offsets do not match the heatmap count".into(),
-            ));
+            return Err(NetError::InvalidConfig("keypoint offsets do not match the heatmap count".into()));
         }
         if self.symmetry_order == 0 {
-            return Err(NetError::InvalidConfig(
-                "symmetry order must be at least 1".into(),
-            ));
+            return Err(NetError::InvalidConfig("symmetry order must be at least 1".into()));
         }
         Ok(())
     }

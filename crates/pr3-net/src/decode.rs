@@ -18,28 +18,17 @@ pub fn decode_maps(maps: &Tensor, config: &NetConfig, fallback_theta: f64) -> Im
     let reference = find_peak(&tensor_to_frame(&maps.get(1)), 2).expect("non-empty heatmap");
     let k = config.symmetry_order.max(1) as f64;
     let (mut sx, mut sy) = (0.0f64, 0.0f64);
-    for (i, (offset, distance)) in config
-        .keypoint_offsets_deg
-        .iter()
-        .zip(&config.keypoint_distances_px)
-        .enumerate()
-    {
+    for (i, (offset, distance)) in config.keypoint_offsets_deg.iter().zip(&config.keypoint_distances_px).enumerate() {
         let Some(peak) = find_peak(&tensor_to_frame(&maps.get(2 + i as i64)), 2) else {
             continue;
         };
         let weight = (peak.value as f64).max(0.0) * distance;
-        let direction = (-(peak.v - reference.v))
-            .atan2(peak.u - reference.u)
-            .to_degrees();
+        let direction = (-(peak.v - reference.v)).atan2(peak.u - reference.u).to_degrees();
         let estimate = (direction - offset).to_radians() * k;
         sx += weight * estimate.cos();
         sy += weight * estimate.sin();
     }
-    let theta = if sx.hypot(sy) > 1e-9 {
-        sy.atan2(sx).to_degrees() / k
-    } else {
-        fallback_theta
-    };
+    let theta = if sx.hypot(sy) > 1e-9 { sy.atan2(sx).to_degrees() / k } else { fallback_theta };
     ImagePose::new(reference.u, reference.v, theta)
 }
 
@@ -51,10 +40,7 @@ pub fn keypoint_geometry(points: &[(f64, f64)], theta_deg: f64) -> (Vec<f64>, Ve
         .iter()
         .map(|&(ku, kv)| {
             let direction = (-(kv - v)).atan2(ku - u).to_degrees();
-            (
-                pr3_types::wrap_deg_signed(direction - theta_deg),
-                (ku - u).hypot(kv - v),
-            )
+            (pr3_types::wrap_deg_signed(direction - theta_deg), (ku - u).hypot(kv - v))
         })
         .unzip()
 }
@@ -74,10 +60,7 @@ mod tests {
     fn decodes_position_and_angle_from_keypoints() {
         // Annotated: reference (20, 20), keypoint 10 px along θ = 30°.
         let (t0, r) = (30.0f64, 10.0);
-        let kp = (
-            20.0 + r * t0.to_radians().cos(),
-            20.0 - r * t0.to_radians().sin(),
-        );
+        let kp = (20.0 + r * t0.to_radians().cos(), 20.0 - r * t0.to_radians().sin());
         let (offsets, distances) = keypoint_geometry(&[(20.0, 20.0), kp], t0);
         assert!(offsets[0].abs() < 1e-9 && (distances[0] - r).abs() < 1e-9);
         let config = NetConfig {
@@ -101,23 +84,12 @@ mod tests {
             &[
                 Tensor::zeros([48, 64], (tch::Kind::Float, tch::Device::Cpu)),
                 gaussian(48, 64, u, v),
-                gaussian(
-                    48,
-                    64,
-                    u + r * t.to_radians().cos(),
-                    v - r * t.to_radians().sin(),
-                ),
+                gaussian(48, 64, u + r * t.to_radians().cos(), v - r * t.to_radians().sin()),
             ],
             0,
         );
         let pose = decode_maps(&maps, &config, 0.0);
-        assert!(
-            (pose.u - u).abs() < 0.01 && (pose.v - v).abs() < 0.01,
-            "{pose:?}"
-        );
-        assert!(
-            pr3_types::angle_error_deg(pose.theta_deg, t, 1) < 0.5,
-            "{pose:?}"
-        );
+        assert!((pose.u - u).abs() < 0.01 && (pose.v - v).abs() < 0.01, "{pose:?}");
+        assert!(pr3_types::angle_error_deg(pose.theta_deg, t, 1) < 0.5, "{pose:?}");
     }
 }

@@ -18,8 +18,5 @@ pub enum NetError {
     #[error("libtorch: {0}")]
     Torch(#[from] tch::TchError),
     #[error("{}: {source}", path.display())]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    Io { path: PathBuf, source: std::io::Error },
 }

@@ -22,27 +22,12 @@ impl Estimator {
     /// Loads a model folder.
     pub fn load(dir: &Path, device: Device) -> Result<Self, NetError> {
         let (checkpoint, vs, net) = load_checkpoint(dir, device)?;
-        Ok(Self {
-            checkpoint,
-            _vs: vs,
-            net,
-            device,
-        })
+        Ok(Self { checkpoint, _vs: vs, net, device })
     }
 
     /// Wraps an in-memory network (for evaluation during training).
-    pub fn from_parts(
-        checkpoint: Checkpoint,
-        vs: nn::VarStore,
-        net: Pr3Net,
-        device: Device,
-    ) -> Self {
-        Self {
-            checkpoint,
-            _vs: vs,
-            net,
-            device,
-        }
+    pub fn from_parts(checkpoint: Checkpoint, vs: nn::VarStore, net: Pr3Net, device: Device) -> Self {
+        Self { checkpoint, _vs: vs, net, device }
     }
 
     /// The checkpoint description.
@@ -52,10 +37,7 @@ impl Estimator {
 
     /// Estimates the pose in each image, in that image's native pixels.
     pub fn estimate(&self, images: &[DynamicImage]) -> Vec<ImagePose> {
-        let frames: Vec<_> = images
-            .iter()
-            .map(|img| frame_for(&self.checkpoint.net, img))
-            .collect();
+        let frames: Vec<_> = images.iter().map(|img| frame_for(&self.checkpoint.net, img)).collect();
         let refs: Vec<_> = frames.iter().collect();
         let input = frames_to_tensor(&refs, self.device);
         let poses = estimate_input_frame(&self.net, &input);
@@ -63,12 +45,7 @@ impl Estimator {
         poses
             .iter()
             .zip(images)
-            .map(|(p, img)| {
-                p.rescaled(
-                    (cfg.input_width, cfg.input_height),
-                    (img.width(), img.height()),
-                )
-            })
+            .map(|(p, img)| p.rescaled((cfg.input_width, cfg.input_height), (img.width(), img.height())))
             .collect()
     }
 }
@@ -85,15 +62,9 @@ pub fn estimate_input_frame(net: &Pr3Net, input: &tch::Tensor) -> Vec<ImagePose>
         match out.maps {
             Some(maps) if heatmap => {
                 let maps = maps.to_device(Device::Cpu);
-                rows.iter()
-                    .enumerate()
-                    .map(|(i, r)| decode_maps(&maps.get(i as i64), cfg, r[2]))
-                    .collect()
+                rows.iter().enumerate().map(|(i, r)| decode_maps(&maps.get(i as i64), cfg, r[2])).collect()
             }
-            _ => rows
-                .iter()
-                .map(|r| ImagePose::new(r[0], r[1], r[2]))
-                .collect(),
+            _ => rows.iter().map(|r| ImagePose::new(r[0], r[1], r[2])).collect(),
         }
     })
 }

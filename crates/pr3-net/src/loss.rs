@@ -17,11 +17,7 @@ pub fn angle_difference_deg(predicted: &Tensor, target: &Tensor, symmetry_order:
 /// and degrees). Returns the batch mean.
 pub fn pose_loss(predicted: &Tensor, target: &Tensor, symmetry_order: u32) -> Tensor {
     let duv = predicted.narrow(1, 0, 2) - target.narrow(1, 0, 2);
-    let dtheta = angle_difference_deg(
-        &predicted.narrow(1, 2, 1),
-        &target.narrow(1, 2, 1),
-        symmetry_order,
-    );
+    let dtheta = angle_difference_deg(&predicted.narrow(1, 2, 1), &target.narrow(1, 2, 1), symmetry_order);
     let diffs = Tensor::cat(&[duv, dtheta], 1);
     diffs
         .smooth_l1_loss(&diffs.zeros_like(), Reduction::None, 1.0)
@@ -43,12 +39,7 @@ pub fn map_loss(predicted: &Tensor, target: &Tensor, positive_weight: f64) -> Te
 /// Translation consistency (eq. 7): `shifted` is the output for the image moved
 /// by (Δu, Δv) (N×2, input pixels), so u0 should equal u1 − Δu, v0 = v1 − Δv and
 /// θ0 = θ1.
-pub fn consistency_loss(
-    original: &Tensor,
-    shifted: &Tensor,
-    shift: &Tensor,
-    symmetry_order: u32,
-) -> Tensor {
+pub fn consistency_loss(original: &Tensor, shifted: &Tensor, shift: &Tensor, symmetry_order: u32) -> Tensor {
     let expected_uv = shifted.narrow(1, 0, 2) - shift;
     let expected = Tensor::cat(&[expected_uv, shifted.narrow(1, 2, 1)], 1);
     pose_loss(original, &expected, symmetry_order)
@@ -64,9 +55,7 @@ pub struct AdaptiveWeights {
 impl AdaptiveWeights {
     /// Creates `count` weights under `path` (saved with the model, as `sigma`).
     pub fn new(path: &nn::Path, count: i64) -> Self {
-        Self {
-            sigma: path.var("sigma", &[count], nn::Init::Const(1.0)),
-        }
+        Self { sigma: path.var("sigma", &[count], nn::Init::Const(1.0)) }
     }
 
     /// Combines the task losses (one per σ).
@@ -120,10 +109,7 @@ mod tests {
         let pred = t(&[10.5, 20.0, 359.0, 5.0, 5.0, 90.0], 2);
         let target = t(&[10.0, 23.0, 1.0, 5.0, 5.0, 90.0], 2);
         let loss = pose_loss(&pred, &target, 1).double_value(&[]);
-        assert!(
-            (loss - (0.125 + 2.5 + 1.5) / 2.0).abs() < 1e-6,
-            "loss {loss}"
-        );
+        assert!((loss - (0.125 + 2.5 + 1.5) / 2.0).abs() < 1e-6, "loss {loss}");
     }
 
     #[test]
@@ -143,12 +129,7 @@ mod tests {
         let shift = t(&[7.0, -4.0], 1);
         let consistent = t(&[57.0, 36.0, 30.0], 1);
         let wrong_sign = t(&[43.0, 44.0, 30.0], 1);
-        assert!(
-            consistency_loss(&original, &consistent, &shift, 1)
-                .double_value(&[])
-                .abs()
-                < 1e-9
-        );
+        assert!(consistency_loss(&original, &consistent, &shift, 1).double_value(&[]).abs() < 1e-9);
         assert!(consistency_loss(&original, &wrong_sign, &shift, 1).double_value(&[]) > 10.0);
     }
 
@@ -156,16 +137,9 @@ mod tests {
     fn adaptive_weights_start_as_plain_sum_plus_log2() {
         let vs = nn::VarStore::new(tch::Device::Cpu);
         let awl = AdaptiveWeights::new(&vs.root(), 3);
-        let losses = [
-            Tensor::from(1.0f32),
-            Tensor::from(2.0f32),
-            Tensor::from(3.0f32),
-        ];
+        let losses = [Tensor::from(1.0f32), Tensor::from(2.0f32), Tensor::from(3.0f32)];
         let total = awl.combine(&losses).double_value(&[]);
-        assert!(
-            (total - (6.0 + 3.0 * 2f64.ln())).abs() < 1e-5,
-            "total {total}"
-        );
+        assert!((total - (6.0 + 3.0 * 2f64.ln())).abs() < 1e-5, "total {total}");
         assert_eq!(awl.sigmas(), vec![1.0, 1.0, 1.0]);
     }
 }

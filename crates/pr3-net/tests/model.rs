@@ -36,19 +36,11 @@ fn branches_produce_pose_and_full_resolution_maps() {
     assert!(mask.min().double_value(&[]) >= 0.0 && mask.max().double_value(&[]) <= 1.0);
     assert!(net.forward(&x, false, false).maps.is_none());
     assert_eq!(cfg.regression_output_size(), (1, 1));
-    let plain = NetConfig {
-        coord_maps: false,
-        auxiliary: false,
-        head: PoseHead::Regression,
-        ..cfg
-    };
+    let plain = NetConfig { coord_maps: false, auxiliary: false, head: PoseHead::Regression, ..cfg };
     let vs2 = nn::VarStore::new(Device::Cpu);
     let net2 = Pr3Net::new(&vs2.root(), &plain);
     assert_eq!(net2.forward(&x, false, true).pose.size(), vec![2, 3]);
-    assert!(
-        vs2.variables().len() < vs.variables().len(),
-        "ablation must drop the auxiliary branch"
-    );
+    assert!(vs2.variables().len() < vs.variables().len(), "ablation must drop the auxiliary branch");
 }
 
 #[test]
@@ -59,87 +51,41 @@ fn checkpoint_round_trip_and_refusals() {
     let net = Pr3Net::new(&vs.root(), &cfg);
     let x = Tensor::rand([1, 1, 48, 64], (Kind::Float, Device::Cpu));
     let before = net.forward(&x, false, true);
-    save_checkpoint(
-        dir.path(),
-        &Checkpoint::new(cfg.clone(), "toy".into(), (128, 96)),
-        &vs,
-    )
-    .unwrap();
+    save_checkpoint(dir.path(), &Checkpoint::new(cfg.clone(), "toy".into(), (128, 96)), &vs).unwrap();
 
     let (ck, _vs, loaded) = load_checkpoint(dir.path(), Device::Cpu).unwrap();
     assert_eq!(ck.net, cfg);
     assert_eq!(ck.native_size, (128, 96));
     let after = loaded.forward(&x, false, true);
     assert!(before.pose.allclose(&after.pose, 1e-6, 1e-6, false));
-    assert!(before
-        .maps
-        .unwrap()
-        .allclose(&after.maps.unwrap(), 1e-6, 1e-6, false));
+    assert!(before.maps.unwrap().allclose(&after.maps.unwrap(), 1e-6, 1e-6, false));
 
     // Weights made for another input size: the fully connected layer differs.
     let other = tempfile::tempdir().unwrap();
     let cfg_big = config(448, 300);
     let vs_big = nn::VarStore::new(Device::Cpu);
     let _ = Pr3Net::new(&vs_big.root(), &cfg_big);
-    save_checkpoint(
-        other.path(),
-        &Checkpoint::new(cfg_big, "toy".into(), (128, 96)),
-        &vs_big,
-    )
-    .unwrap();
-    std::fs::copy(
-        other.path().join(WEIGHTS_FILE),
-        dir.path().join(WEIGHTS_FILE),
-    )
-    .unwrap();
-    let err = load_checkpoint(dir.path(), Device::Cpu)
-        .err()
-        .expect("load must fail");
+    save_checkpoint(other.path(), &Checkpoint::new(cfg_big, "toy".into(), (128, 96)), &vs_big).unwrap();
+    std::fs::copy(other.path().join(WEIGHTS_FILE), dir.path().join(WEIGHTS_FILE)).unwrap();
+    let err = load_checkpoint(dir.path(), Device::Cpu).err().expect("load must fail");
     assert!(matches!(err, NetError::Mismatch { .. }), "{err}");
     let msg = err.to_string();
-    assert!(
-        msg.contains("regression.fc1.weight") && msg.contains("input size"),
-        "{msg}"
-    );
+    assert!(msg.contains("regression.fc1.weight") && msg.contains("input size"), "{msg}");
 
     // Weights of another architecture (no coordinate maps: 1 input channel).
     let vs_plain = nn::VarStore::new(Device::Cpu);
-    let _ = Pr3Net::new(
-        &vs_plain.root(),
-        &NetConfig {
-            coord_maps: false,
-            ..cfg.clone()
-        },
-    );
+    let _ = Pr3Net::new(&vs_plain.root(), &NetConfig { coord_maps: false, ..cfg.clone() });
     vs_plain.save(dir.path().join(WEIGHTS_FILE)).unwrap();
-    let msg = load_checkpoint(dir.path(), Device::Cpu)
-        .err()
-        .expect("load must fail")
-        .to_string();
-    assert!(
-        msg.contains("encoder.block1.conv1.conv.weight") && msg.contains("[4, 1, 3, 3]"),
-        "{msg}"
-    );
+    let msg = load_checkpoint(dir.path(), Device::Cpu).err().expect("load must fail").to_string();
+    assert!(msg.contains("encoder.block1.conv1.conv.weight") && msg.contains("[4, 1, 3, 3]"), "{msg}");
 
     // Garbage and missing files.
     std::fs::write(dir.path().join(WEIGHTS_FILE), b"garbage").unwrap();
-    let msg = load_checkpoint(dir.path(), Device::Cpu)
-        .err()
-        .expect("load must fail")
-        .to_string();
+    let msg = load_checkpoint(dir.path(), Device::Cpu).err().expect("load must fail").to_string();
     assert!(msg.contains("not a safetensors file"), "{msg}");
     std::fs::write(dir.path().join("config.json"), b"{}").unwrap();
-    let msg = load_checkpoint(dir.path(), Device::Cpu)
-        .err()
-        .expect("load must fail")
-        .to_string();
-    assert!(
-        msg.contains("config.json") && msg.contains("not a PR3Net model config"),
-        "{msg}"
-    );
-    let msg = load_checkpoint(&dir.path().join("nope"), Device::Cpu)
-        .err()
-        .expect("load must fail")
-        .to_string();
+    let msg = load_checkpoint(dir.path(), Device::Cpu).err().expect("load must fail").to_string();
+    assert!(msg.contains("config.json") && msg.contains("not a PR3Net model config"), "{msg}");
+    let msg = load_checkpoint(&dir.path().join("nope"), Device::Cpu).err().expect("load must fail").to_string();
     assert!(msg.contains("model folder not found"), "{msg}");
 }

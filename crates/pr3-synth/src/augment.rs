@@ -72,20 +72,8 @@ impl AugmentConfig {
 /// A filled shape, rasterised with anti-aliased edges from its signed distance.
 #[derive(Clone, Copy, Debug)]
 enum Shape {
-    Rect {
-        cx: f64,
-        cy: f64,
-        half_w: f64,
-        half_h: f64,
-        angle: f64,
-    },
-    Ellipse {
-        cx: f64,
-        cy: f64,
-        ax: f64,
-        ay: f64,
-        angle: f64,
-    },
+    Rect { cx: f64, cy: f64, half_w: f64, half_h: f64, angle: f64 },
+    Ellipse { cx: f64, cy: f64, ax: f64, ay: f64, angle: f64 },
 }
 
 impl Shape {
@@ -115,10 +103,7 @@ impl Shape {
         match *self {
             Shape::Rect { half_w, half_h, .. } => {
                 let sd = (lx.abs() - half_w).max(ly.abs() - half_h);
-                (
-                    (0.5 - sd).clamp(0.0, 1.0),
-                    (lx.abs() / half_w).max(ly.abs() / half_h),
-                )
+                ((0.5 - sd).clamp(0.0, 1.0), (lx.abs() / half_w).max(ly.abs() / half_h))
             }
             Shape::Ellipse { ax, ay, .. } => {
                 let r = ((lx / ax).powi(2) + (ly / ay).powi(2)).sqrt();
@@ -165,22 +150,13 @@ fn place(
         let d = rng.gen_range(0.0..spread) * radius;
         (object.0 + d * a.cos(), object.1 + d * a.sin())
     } else {
-        (
-            rng.gen_range(0.0..frame.width as f64),
-            rng.gen_range(0.0..frame.height as f64),
-        )
+        (rng.gen_range(0.0..frame.width as f64), rng.gen_range(0.0..frame.height as f64))
     }
 }
 
 /// Adds occluding blocks, bars and distractors. `object` is the object's centre and
 /// `radius` its radius in the frame.
-pub fn add_clutter(
-    frame: &mut GrayFrame,
-    cfg: &AugmentConfig,
-    object: (f64, f64),
-    radius: f64,
-    rng: &mut impl Rng,
-) {
+pub fn add_clutter(frame: &mut GrayFrame, cfg: &AugmentConfig, object: (f64, f64), radius: f64, rng: &mut impl Rng) {
     if rng.gen_bool(cfg.distractor_prob) {
         // Beside the object, not on it: real distractors lie on the platform.
         let a = rng.gen_range(0.0..std::f64::consts::TAU);
@@ -193,12 +169,7 @@ pub fn add_clutter(
             ay: size * rng.gen_range(0.4..1.0),
             angle: rng.gen_range(0.0..std::f64::consts::PI),
         };
-        paint(
-            frame,
-            &shape,
-            rng.gen_range(0.1..1.0),
-            rng.gen_range(0.0..0.5),
-        );
+        paint(frame, &shape, rng.gen_range(0.1..1.0), rng.gen_range(0.0..0.5));
     }
     if rng.gen_bool(cfg.block_prob) {
         for _ in 0..rng.gen_range(1..=3) {
@@ -224,12 +195,7 @@ pub fn add_clutter(
             half_h: rng.gen_range(0.06..0.2) * radius,
             angle: rng.gen_range(0.0..std::f64::consts::PI),
         };
-        paint(
-            frame,
-            &shape,
-            rng.gen_range(0.0..1.0),
-            rng.gen_range(0.0..0.3),
-        );
+        paint(frame, &shape, rng.gen_range(0.0..1.0), rng.gen_range(0.0..0.3));
     }
 }
 
@@ -239,13 +205,7 @@ pub fn add_shadow(background: &mut GrayFrame, mask: &GrayFrame, radius: f64, rng
     let d = rng.gen_range(0.05..0.3) * radius;
     let (dx, dy) = (d * a.cos(), d * a.sin());
     let shift = crate::Similarity::about((0.0, 0.0), (dx, dy), 0.0, 1.0);
-    let shifted = crate::warp::warp(
-        mask,
-        &shift,
-        mask.width,
-        mask.height,
-        crate::warp::Border::Zero,
-    );
+    let shifted = crate::warp::warp(mask, &shift, mask.width, mask.height, crate::warp::Border::Zero);
     let soft = blur(&shifted, rng.gen_range(0.05..0.2) * radius + 0.5);
     let strength = rng.gen_range(0.1..0.45) as f32;
     for (b, s) in background.data.iter_mut().zip(&soft.data) {
@@ -291,18 +251,10 @@ pub fn photometric(frame: &mut GrayFrame, cfg: &AugmentConfig, rng: &mut impl Rn
 
 /// Gaussian blur through imageproc.
 pub fn blur(frame: &GrayFrame, sigma: f64) -> GrayFrame {
-    let img = image::ImageBuffer::<image::Luma<f32>, _>::from_raw(
-        frame.width,
-        frame.height,
-        frame.data.clone(),
-    )
-    .expect("frame buffer matches its size");
+    let img = image::ImageBuffer::<image::Luma<f32>, _>::from_raw(frame.width, frame.height, frame.data.clone())
+        .expect("frame buffer matches its size");
     let out = imageproc::filter::gaussian_blur_f32(&img, sigma as f32);
-    GrayFrame {
-        width: frame.width,
-        height: frame.height,
-        data: out.into_raw(),
-    }
+    GrayFrame { width: frame.width, height: frame.height, data: out.into_raw() }
 }
 
 #[cfg(test)]
@@ -313,18 +265,7 @@ mod tests {
     #[test]
     fn painted_rect_covers_its_area_only() {
         let mut f = GrayFrame::filled(20, 20, 0.0);
-        paint(
-            &mut f,
-            &Shape::Rect {
-                cx: 10.0,
-                cy: 10.0,
-                half_w: 3.0,
-                half_h: 2.0,
-                angle: 0.0,
-            },
-            1.0,
-            0.0,
-        );
+        paint(&mut f, &Shape::Rect { cx: 10.0, cy: 10.0, half_w: 3.0, half_h: 2.0, angle: 0.0 }, 1.0, 0.0);
         assert_eq!(f.at(10, 10), 1.0);
         assert_eq!(f.at(12, 11), 1.0);
         assert_eq!(f.at(14, 10), 0.0);
@@ -336,11 +277,7 @@ mod tests {
     #[test]
     fn photometric_keeps_values_in_range() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-        let mut f = GrayFrame {
-            width: 16,
-            height: 8,
-            data: (0..128).map(|i| i as f32 / 127.0).collect(),
-        };
+        let mut f = GrayFrame { width: 16, height: 8, data: (0..128).map(|i| i as f32 / 127.0).collect() };
         photometric(&mut f, &AugmentConfig::extended(), &mut rng);
         assert!(f.data.iter().all(|v| (0.0..=1.0).contains(v)));
     }

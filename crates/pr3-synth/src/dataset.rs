@@ -81,18 +81,11 @@ impl Dataset {
         if mask.dimensions() != (w, h) {
             return Err(DatasetError::invalid(
                 &mask_path,
-                format!(
-                    "mask is {}x{} but the annotated image is {w}x{h}",
-                    mask.width(),
-                    mask.height()
-                ),
+                format!("mask is {}x{} but the annotated image is {w}x{h}", mask.width(), mask.height()),
             ));
         }
         if !mask.pixels().any(|p| p.0[0] >= 128) {
-            return Err(DatasetError::invalid(
-                &mask_path,
-                "mask is empty (no pixel >= 128 marks the object)",
-            ));
+            return Err(DatasetError::invalid(&mask_path, "mask is empty (no pixel >= 128 marks the object)"));
         }
         let label_path = root.join("annotated/label.json");
         let label = read_label(&label_path, (w, h))?;
@@ -109,15 +102,7 @@ impl Dataset {
             ));
         }
         let unlabeled = list_images(&root.join("unlabeled"))?;
-        Ok(Self {
-            root: root.to_path_buf(),
-            meta,
-            image,
-            mask,
-            label,
-            background,
-            unlabeled,
-        })
+        Ok(Self { root: root.to_path_buf(), meta, image, mask, label, background, unlabeled })
     }
 
     /// The native image size (width, height).
@@ -133,29 +118,18 @@ impl Dataset {
     /// Reads `test/labels.csv` of the data set at `root`.
     pub fn test_split(root: &Path) -> Result<Vec<TestItem>, DatasetError> {
         let labels = root.join("test/labels.csv");
-        let mut reader =
-            csv::Reader::from_path(&labels).map_err(|e| DatasetError::unreadable(&labels, e))?;
+        let mut reader = csv::Reader::from_path(&labels).map_err(|e| DatasetError::unreadable(&labels, e))?;
         let mut items = Vec::new();
         for (row, record) in reader.deserialize::<(String, f64, f64, f64)>().enumerate() {
             let line = row + 2;
             let (file, u, v, theta) = record.map_err(|e| {
-                DatasetError::invalid(
-                    &labels,
-                    format!("line {line}: expected file,u,v,theta_deg ({e})"),
-                )
+                DatasetError::invalid(&labels, format!("line {line}: expected file,u,v,theta_deg ({e})"))
             })?;
             if ![u, v, theta].iter().all(|x| x.is_finite()) {
-                return Err(DatasetError::invalid(
-                    &labels,
-                    format!("line {line}: non-finite value"),
-                ));
+                return Err(DatasetError::invalid(&labels, format!("line {line}: non-finite value")));
             }
             let path = root.join("test").join(&file);
-            items.push(TestItem {
-                file,
-                path,
-                pose: ImagePose::new(u, v, theta),
-            });
+            items.push(TestItem { file, path, pose: ImagePose::new(u, v, theta) });
         }
         if items.is_empty() {
             return Err(DatasetError::invalid(&labels, "no test images listed"));
@@ -172,33 +146,20 @@ pub fn read_image(path: &Path) -> Result<DynamicImage, DatasetError> {
     let reader = image::ImageReader::open(path)
         .and_then(|r| r.with_guessed_format())
         .map_err(|e| DatasetError::unreadable(path, e))?;
-    reader
-        .decode()
-        .map_err(|e| DatasetError::unreadable(path, format!("not a readable image ({e})")))
+    reader.decode().map_err(|e| DatasetError::unreadable(path, format!("not a readable image ({e})")))
 }
 
 fn read_meta(path: &Path) -> Result<DatasetMeta, DatasetError> {
-    let fallback = || {
-        path.parent()
-            .and_then(|p| p.file_name())
-            .map(|n| n.to_string_lossy().into_owned())
-    };
+    let fallback = || path.parent().and_then(|p| p.file_name()).map(|n| n.to_string_lossy().into_owned());
     if !path.exists() {
-        return Ok(DatasetMeta {
-            name: fallback().unwrap_or_default(),
-            symmetry_order: 1,
-            keypoint_names: vec![],
-        });
+        return Ok(DatasetMeta { name: fallback().unwrap_or_default(), symmetry_order: 1, keypoint_names: vec![] });
     }
     let text = std::fs::read_to_string(path).map_err(|e| DatasetError::unreadable(path, e))?;
     let file: MetaFile = serde_json::from_str(&text)
         .map_err(|e| DatasetError::invalid(path, format!("not valid dataset JSON ({e})")))?;
     let symmetry_order = file.symmetry_order.unwrap_or(1);
     if symmetry_order == 0 {
-        return Err(DatasetError::invalid(
-            path,
-            "symmetry_order must be at least 1",
-        ));
+        return Err(DatasetError::invalid(path, "symmetry_order must be at least 1"));
     }
     Ok(DatasetMeta {
         name: file.name.or_else(fallback).unwrap_or_default(),
@@ -210,32 +171,19 @@ fn read_meta(path: &Path) -> Result<DatasetMeta, DatasetError> {
 fn read_label(path: &Path, (w, h): (u32, u32)) -> Result<AnnotatedLabel, DatasetError> {
     let text = std::fs::read_to_string(path).map_err(|e| DatasetError::unreadable(path, e))?;
     let label: AnnotatedLabel = serde_json::from_str(&text).map_err(|e| {
-        DatasetError::invalid(
-            path,
-            format!("label does not parse as {{u, v, theta_deg, keypoints}} ({e})"),
-        )
+        DatasetError::invalid(path, format!("label does not parse as {{u, v, theta_deg, keypoints}} ({e})"))
     })?;
-    let inside = |u: f64, v: f64| {
-        u.is_finite()
-            && v.is_finite()
-            && (0.0..w as f64).contains(&u)
-            && (0.0..h as f64).contains(&v)
-    };
+    let inside =
+        |u: f64, v: f64| u.is_finite() && v.is_finite() && (0.0..w as f64).contains(&u) && (0.0..h as f64).contains(&v);
     if !inside(label.u, label.v) || !label.theta_deg.is_finite() {
         return Err(DatasetError::invalid(
             path,
-            format!(
-                "pose ({}, {}, {}) is not inside the {w}x{h} image",
-                label.u, label.v, label.theta_deg
-            ),
+            format!("pose ({}, {}, {}) is not inside the {w}x{h} image", label.u, label.v, label.theta_deg),
         ));
     }
     for (i, [u, v]) in label.keypoints.iter().enumerate() {
         if !inside(*u, *v) {
-            return Err(DatasetError::invalid(
-                path,
-                format!("keypoint {i} ({u}, {v}) is outside the {w}x{h} image"),
-            ));
+            return Err(DatasetError::invalid(path, format!("keypoint {i} ({u}, {v}) is outside the {w}x{h} image")));
         }
     }
     Ok(label)
@@ -250,9 +198,7 @@ fn list_images(dir: &Path) -> Result<Vec<PathBuf>, DatasetError> {
     let mut paths: Vec<PathBuf> = entries
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| {
-            let ext = p
-                .extension()
-                .map(|e| e.to_string_lossy().to_ascii_lowercase());
+            let ext = p.extension().map(|e| e.to_string_lossy().to_ascii_lowercase());
             matches!(ext.as_deref(), Some("png" | "jpg" | "jpeg"))
         })
         .collect();

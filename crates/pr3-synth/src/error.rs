@@ -15,16 +15,10 @@ pub enum DatasetError {
 
 impl DatasetError {
     pub(crate) fn unreadable(path: impl Into<PathBuf>, what: impl std::fmt::Display) -> Self {
-        Self::Unreadable {
-            path: path.into(),
-            what: what.to_string(),
-        }
+        Self::Unreadable { path: path.into(), what: what.to_string() }
     }
 
     pub(crate) fn invalid(path: impl Into<PathBuf>, what: impl std::fmt::Display) -> Self {
-        Self::Invalid {
-            path: path.into(),
-            what: what.to_string(),
-        }
+        Self::Invalid { path: path.into(), what: what.to_string() }
     }
 }

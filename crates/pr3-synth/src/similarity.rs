@@ -13,9 +13,7 @@ pub struct Similarity {
 impl Similarity {
     /// The identity.
     pub fn identity() -> Self {
-        Self {
-            matrix: Matrix3::identity(),
-        }
+        Self { matrix: Matrix3::identity() }
     }
 
     /// Rotates by `angle_deg` (counter-clockwise on screen) and scales by `scale`
@@ -40,25 +38,18 @@ impl Similarity {
 
     /// The inverse transform (a similarity is always invertible for scale > 0).
     pub fn inverse(&self) -> Self {
-        let inv = self
-            .matrix
-            .try_inverse()
-            .expect("similarity with zero scale");
+        let inv = self.matrix.try_inverse().expect("similarity with zero scale");
         Self { matrix: inv }
     }
 
     /// `self` after `first`: applies `first`, then `self`.
     pub fn after(&self, first: &Similarity) -> Self {
-        Self {
-            matrix: self.matrix * first.matrix,
-        }
+        Self { matrix: self.matrix * first.matrix }
     }
 
     /// The rotation angle in degrees, counter-clockwise on screen.
     pub fn angle_deg(&self) -> f64 {
-        (self.matrix[(0, 1)])
-            .atan2(self.matrix[(0, 0)])
-            .to_degrees()
+        (self.matrix[(0, 1)]).atan2(self.matrix[(0, 0)]).to_degrees()
     }
 
     /// The scale factor.

@@ -19,13 +19,7 @@ pub struct SampleStream {
 
 impl SampleStream {
     /// Starts the workers.
-    pub fn start(
-        synth: Arc<Synthesizer>,
-        first: u64,
-        count: u64,
-        workers: usize,
-        lookahead: usize,
-    ) -> Self {
+    pub fn start(synth: Arc<Synthesizer>, first: u64, count: u64, workers: usize, lookahead: usize) -> Self {
         let workers = workers.max(1);
         let (sender, receiver) = sync_channel(lookahead.max(workers));
         let handles = (0..workers as u64)
@@ -44,13 +38,7 @@ impl SampleStream {
                 })
             })
             .collect();
-        Self {
-            receiver,
-            pending: BTreeMap::new(),
-            next: first,
-            end: first + count,
-            workers: handles,
-        }
+        Self { receiver, pending: BTreeMap::new(), next: first, end: first + count, workers: handles }
     }
 }
 

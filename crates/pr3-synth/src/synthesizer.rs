@@ -54,10 +54,7 @@ impl SynthConfig {
 
     /// The paper's synthesis plus distractors, bars, shadows and lighting changes.
     pub fn extended(width: u32, height: u32) -> Self {
-        Self {
-            augment: AugmentConfig::extended(),
-            ..Self::paper(width, height)
-        }
+        Self { augment: AugmentConfig::extended(), ..Self::paper(width, height) }
     }
 }
 
@@ -94,35 +91,15 @@ impl Synthesizer {
         let (w, h) = (config.width, config.height);
         let native = dataset.native_size();
         let image = GrayFrame::from_image(&dataset.image, w, h);
-        let mask =
-            GrayFrame::from_image(&image::DynamicImage::ImageLuma8(dataset.mask.clone()), w, h);
+        let mask = GrayFrame::from_image(&image::DynamicImage::ImageLuma8(dataset.mask.clone()), w, h);
         let background = GrayFrame::from_image(&dataset.background, w, h);
         let pose = dataset.annotated_pose().rescaled(native, (w, h));
         let (sx, sy) = (w as f64 / native.0 as f64, h as f64 / native.1 as f64);
         let mut points = vec![(pose.u, pose.v)];
-        points.extend(
-            dataset
-                .label
-                .keypoints
-                .iter()
-                .map(|[u, v]| (u * sx, v * sy)),
-        );
-        let heatmaps = points
-            .iter()
-            .map(|&(u, v)| render_gaussian(w, h, u, v, config.heatmap_sigma))
-            .collect();
+        points.extend(dataset.label.keypoints.iter().map(|[u, v]| (u * sx, v * sy)));
+        let heatmaps = points.iter().map(|&(u, v)| render_gaussian(w, h, u, v, config.heatmap_sigma)).collect();
         let object_radius = mask_radius(&mask, (pose.u, pose.v));
-        Self {
-            config,
-            seed,
-            image,
-            mask,
-            heatmaps,
-            points,
-            pose,
-            background,
-            object_radius,
-        }
+        Self { config, seed, image, mask, heatmaps, points, pose, background, object_radius }
     }
 
     /// The configuration.
@@ -168,10 +145,7 @@ impl Synthesizer {
         let background_motion = {
             let center = (w as f64 / 2.0, h as f64 / 2.0);
             let s = cfg.background_shift;
-            let shifted = (
-                center.0 + rng.gen_range(-s..=s) * w as f64,
-                center.1 + rng.gen_range(-s..=s) * h as f64,
-            );
+            let shifted = (center.0 + rng.gen_range(-s..=s) * w as f64, center.1 + rng.gen_range(-s..=s) * h as f64);
             let bs = rng.gen_range(cfg.background_scale.0..=cfg.background_scale.1);
             Similarity::about(center, shifted, rng.gen_range(0.0..360.0), bs)
         };
@@ -190,32 +164,14 @@ impl Synthesizer {
             .zip(object.data.iter().zip(&background.data))
             .map(|(m, (o, b))| m * o + (1.0 - m) * b)
             .collect();
-        let mut image = GrayFrame {
-            width: w,
-            height: h,
-            data,
-        };
+        let mut image = GrayFrame { width: w, height: h, data };
         augment::add_clutter(&mut image, &cfg.augment, target, radius, &mut rng);
         augment::photometric(&mut image, &cfg.augment, &mut rng);
 
-        let heatmaps = self
-            .heatmaps
-            .iter()
-            .map(|hm| warp(hm, &object_motion, w, h, Border::Zero))
-            .collect();
-        let points = self
-            .points
-            .iter()
-            .map(|&p| object_motion.apply(p))
-            .collect();
+        let heatmaps = self.heatmaps.iter().map(|hm| warp(hm, &object_motion, w, h, Border::Zero)).collect();
+        let points = self.points.iter().map(|&p| object_motion.apply(p)).collect();
         let pose = ImagePose::new(target.0, target.1, self.pose.theta_deg + turn);
-        SyntheticSample {
-            image,
-            mask,
-            heatmaps,
-            pose,
-            points,
-        }
+        SyntheticSample { image, mask, heatmaps, pose, points }
     }
 }
 

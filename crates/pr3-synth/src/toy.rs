@@ -35,13 +35,7 @@ fn background_at(x: f64, y: f64) -> f64 {
 
 /// The object placed at (u, v) with angle θ (counter-clockwise on screen): pixel
 /// intensities (supersampled 3×3), mask and the points (tip, tail).
-fn render(
-    u: f64,
-    v: f64,
-    theta_deg: f64,
-    noise: f64,
-    rng: &mut impl Rng,
-) -> (GrayImage, GrayImage) {
+fn render(u: f64, v: f64, theta_deg: f64, noise: f64, rng: &mut impl Rng) -> (GrayImage, GrayImage) {
     let (w, h) = TOY_SIZE;
     let (s, c) = theta_deg.to_radians().sin_cos();
     let mut img = GrayImage::new(w, h);
@@ -65,16 +59,8 @@ fn render(
                     }
                 }
             }
-            let n: f64 = if noise > 0.0 {
-                rng.gen_range(-noise..noise)
-            } else {
-                0.0
-            };
-            img.put_pixel(
-                px,
-                py,
-                Luma([((acc / 9.0 + n).clamp(0.0, 1.0) * 255.0) as u8]),
-            );
+            let n: f64 = if noise > 0.0 { rng.gen_range(-noise..noise) } else { 0.0 };
+            img.put_pixel(px, py, Luma([((acc / 9.0 + n).clamp(0.0, 1.0) * 255.0) as u8]));
             mask.put_pixel(px, py, Luma([if cover >= 4.5 { 255 } else { 0 }]));
         }
     }
@@ -96,12 +82,7 @@ fn gray_to_rgb(img: &GrayImage) -> RgbImage {
 
 /// Writes the toy data set into `dir`: annotated view, background, `unlabeled`
 /// unlabeled images and `test` labeled test images.
-pub fn write_toy_dataset(
-    dir: &Path,
-    unlabeled: usize,
-    test: usize,
-    seed: u64,
-) -> std::io::Result<()> {
+pub fn write_toy_dataset(dir: &Path, unlabeled: usize, test: usize, seed: u64) -> std::io::Result<()> {
     let io = |e: image::ImageError| std::io::Error::other(e.to_string());
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     for sub in ["annotated", "unlabeled", "test"] {
@@ -110,37 +91,24 @@ pub fn write_toy_dataset(
     let (w, h) = TOY_SIZE;
     let (au, av, at) = (96.0, 64.0, 30.0);
     let (img, mask) = render(au, av, at, 0.0, &mut rng);
-    gray_to_rgb(&img)
-        .save(dir.join("annotated/image.png"))
-        .map_err(io)?;
+    gray_to_rgb(&img).save(dir.join("annotated/image.png")).map_err(io)?;
     mask.save(dir.join("annotated/mask.png")).map_err(io)?;
-    let label =
-        serde_json::json!({ "u": au, "v": av, "theta_deg": at, "keypoints": points(au, av, at) });
+    let label = serde_json::json!({ "u": au, "v": av, "theta_deg": at, "keypoints": points(au, av, at) });
     std::fs::write(dir.join("annotated/label.json"), label.to_string())?;
-    let bg = GrayImage::from_fn(w, h, |x, y| {
-        Luma([(background_at(x as f64 + 0.5, y as f64 + 0.5) * 255.0) as u8])
-    });
-    gray_to_rgb(&bg)
-        .save(dir.join("background.png"))
-        .map_err(io)?;
+    let bg = GrayImage::from_fn(w, h, |x, y| Luma([(background_at(x as f64 + 0.5, y as f64 + 0.5) * 255.0) as u8]));
+    gray_to_rgb(&bg).save(dir.join("background.png")).map_err(io)?;
     let meta = serde_json::json!({
         "name": "toy-arrow", "symmetry_order": 1,
         "keypoints": [{"name": "tip"}, {"name": "tail"}],
     });
     std::fs::write(dir.join("dataset.json"), meta.to_string())?;
     let random_pose = |rng: &mut ChaCha8Rng| {
-        (
-            rng.gen_range(0.2..0.8) * w as f64,
-            rng.gen_range(0.25..0.75) * h as f64,
-            rng.gen_range(0.0..360.0),
-        )
+        (rng.gen_range(0.2..0.8) * w as f64, rng.gen_range(0.25..0.75) * h as f64, rng.gen_range(0.0..360.0))
     };
     for i in 0..unlabeled {
         let (u, v, t) = random_pose(&mut rng);
         let (img, _) = render(u, v, t, 0.05, &mut rng);
-        gray_to_rgb(&img)
-            .save(dir.join(format!("unlabeled/{i:06}.png")))
-            .map_err(io)?;
+        gray_to_rgb(&img).save(dir.join(format!("unlabeled/{i:06}.png"))).map_err(io)?;
     }
     let mut labels = std::fs::File::create(dir.join("test/labels.csv"))?;
     writeln!(labels, "file,u,v,theta_deg")?;
@@ -148,9 +116,7 @@ pub fn write_toy_dataset(
         let (u, v, t) = random_pose(&mut rng);
         let (img, _) = render(u, v, t, 0.05, &mut rng);
         let name = format!("{i:06}.png");
-        gray_to_rgb(&img)
-            .save(dir.join("test").join(&name))
-            .map_err(io)?;
+        gray_to_rgb(&img).save(dir.join("test").join(&name)).map_err(io)?;
         writeln!(labels, "{name},{u:.4},{v:.4},{t:.4}")?;
     }
     Ok(())

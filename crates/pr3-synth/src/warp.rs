@@ -14,13 +14,7 @@ pub enum Border {
 
 /// Warps `src` into a `width`×`height` frame so that a source point p lands at
 /// `transform(p)`. Sampling is bilinear at pixel centres.
-pub fn warp(
-    src: &GrayFrame,
-    transform: &Similarity,
-    width: u32,
-    height: u32,
-    border: Border,
-) -> GrayFrame {
+pub fn warp(src: &GrayFrame, transform: &Similarity, width: u32, height: u32, border: Border) -> GrayFrame {
     // Inverse mapping: every output pixel centre looks up its source position. The
     // source position is affine in the output position, so step it incrementally.
     let inv = transform.inverse();
@@ -40,11 +34,7 @@ pub fn warp(
             });
         }
     }
-    GrayFrame {
-        width,
-        height,
-        data: out,
-    }
+    GrayFrame { width, height, data: out }
 }
 
 #[cfg(test)]

@@ -10,9 +10,7 @@ use std::path::Path;
 
 /// Converts a [0, 1] frame to an 8-bit image.
 pub fn to_gray8(frame: &GrayFrame) -> GrayImage {
-    GrayImage::from_fn(frame.width, frame.height, |x, y| {
-        Luma([(frame.at(x, y).clamp(0.0, 1.0) * 255.0).round() as u8])
-    })
+    GrayImage::from_fn(frame.width, frame.height, |x, y| Luma([(frame.at(x, y).clamp(0.0, 1.0) * 255.0).round() as u8]))
 }
 
 /// Draws the pose (a cross and an arrow along θ) and the keypoints over the image,
@@ -31,34 +29,14 @@ pub fn overlay(sample: &SyntheticSample, zoom: u32) -> RgbImage {
     let t = sample.pose.theta_deg.to_radians() as f32;
     let length = 12.0 * z;
     let red = Rgb([255, 40, 40]);
-    draw_line_segment_mut(
-        &mut out,
-        (u, v),
-        (u + length * t.cos(), v - length * t.sin()),
-        red,
-    );
+    draw_line_segment_mut(&mut out, (u, v), (u + length * t.cos(), v - length * t.sin()), red);
     draw_line_segment_mut(&mut out, (u - 4.0, v), (u + 4.0, v), red);
     draw_line_segment_mut(&mut out, (u, v - 4.0), (u, v + 4.0), red);
-    let colours = [
-        Rgb([255, 220, 0]),
-        Rgb([0, 200, 255]),
-        Rgb([255, 0, 255]),
-        Rgb([255, 255, 255]),
-    ];
+    let colours = [Rgb([255, 220, 0]), Rgb([0, 200, 255]), Rgb([255, 0, 255]), Rgb([255, 255, 255])];
     for (i, &(ku, kv)) in sample.points.iter().enumerate().skip(1) {
         let c = (ku as f32 * z, kv as f32 * z);
-        draw_hollow_circle_mut(
-            &mut out,
-            (c.0 as i32, c.1 as i32),
-            4,
-            colours[(i - 1) % colours.len()],
-        );
-        draw_filled_circle_mut(
-            &mut out,
-            (c.0 as i32, c.1 as i32),
-            1,
-            colours[(i - 1) % colours.len()],
-        );
+        draw_hollow_circle_mut(&mut out, (c.0 as i32, c.1 as i32), 4, colours[(i - 1) % colours.len()]);
+        draw_filled_circle_mut(&mut out, (c.0 as i32, c.1 as i32), 1, colours[(i - 1) % colours.len()]);
     }
     out
 }
@@ -76,29 +54,11 @@ pub fn write_samples<'a>(
     for (index, s) in samples {
         let stem = format!("{index:06}");
         let io = |e: image::ImageError| std::io::Error::other(e.to_string());
-        to_gray8(&s.image)
-            .save(dir.join(format!("{stem}.png")))
-            .map_err(io)?;
-        to_gray8(&s.mask)
-            .save(dir.join(format!("{stem}_mask.png")))
-            .map_err(io)?;
-        overlay(s, 3)
-            .save(dir.join(format!("{stem}_overlay.png")))
-            .map_err(io)?;
-        let kps: Vec<String> = s
-            .points
-            .iter()
-            .skip(1)
-            .map(|(u, v)| format!("{u:.3} {v:.3}"))
-            .collect();
-        writeln!(
-            labels,
-            "{stem}.png,{:.4},{:.4},{:.4},{}",
-            s.pose.u,
-            s.pose.v,
-            s.pose.theta_deg,
-            kps.join(";")
-        )?;
+        to_gray8(&s.image).save(dir.join(format!("{stem}.png"))).map_err(io)?;
+        to_gray8(&s.mask).save(dir.join(format!("{stem}_mask.png"))).map_err(io)?;
+        overlay(s, 3).save(dir.join(format!("{stem}_overlay.png"))).map_err(io)?;
+        let kps: Vec<String> = s.points.iter().skip(1).map(|(u, v)| format!("{u:.3} {v:.3}")).collect();
+        writeln!(labels, "{stem}.png,{:.4},{:.4},{:.4},{}", s.pose.u, s.pose.v, s.pose.theta_deg, kps.join(";"))?;
         n += 1;
     }
     labels.flush()?;

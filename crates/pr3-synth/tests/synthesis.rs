@@ -37,10 +37,8 @@ fn every_label_matches_its_pixels() {
     // must follow the similarity transform exactly.
     let reference = synth.sample(0);
     let (cu0, cv0) = mask_centroid(&reference.mask);
-    let offset0 = rotate(
-        (cu0 - reference.pose.u, cv0 - reference.pose.v),
-        -(reference.pose.theta_deg - annotated.theta_deg),
-    );
+    let offset0 =
+        rotate((cu0 - reference.pose.u, cv0 - reference.pose.v), -(reference.pose.theta_deg - annotated.theta_deg));
     for index in 1..40 {
         let s = synth.sample(index);
         assert_eq!(s.heatmaps.len(), 3);
@@ -58,18 +56,12 @@ fn every_label_matches_its_pixels() {
         }
         assert!((s.points[0].0 - s.pose.u).abs() < 1e-9 && (s.points[0].1 - s.pose.v).abs() < 1e-9);
         let (cu, cv) = mask_centroid(&s.mask);
-        let offset = rotate(
-            (cu - s.pose.u, cv - s.pose.v),
-            -(s.pose.theta_deg - annotated.theta_deg),
-        );
+        let offset = rotate((cu - s.pose.u, cv - s.pose.v), -(s.pose.theta_deg - annotated.theta_deg));
         // Scale changes the offset length by at most 10 %; the direction must hold.
         let len0 = offset0.0.hypot(offset0.1);
         let err = (offset.0 - offset0.0 * offset.0.hypot(offset.1) / len0)
             .hypot(offset.1 - offset0.1 * offset.0.hypot(offset.1) / len0);
-        assert!(
-            err < 0.4,
-            "sample {index}: mask centroid off by {err:.3} px from the label's prediction"
-        );
+        assert!(err < 0.4, "sample {index}: mask centroid off by {err:.3} px from the label's prediction");
     }
 }
 
@@ -89,15 +81,10 @@ fn samples_are_deterministic_per_seed_and_index() {
     assert_eq!(a.sample(3).image, b.sample(3).image);
     assert_ne!(a.sample(3).image, a.sample(4).image);
     assert_ne!(a.sample(3).image, c.sample(3).image);
-    let streamed: Vec<_> =
-        pr3_synth::SampleStream::start(std::sync::Arc::new(a), 10, 6, 3, 4).collect();
+    let streamed: Vec<_> = pr3_synth::SampleStream::start(std::sync::Arc::new(a), 10, 6, 3, 4).collect();
     assert_eq!(streamed.len(), 6);
     for (i, s) in streamed.iter().enumerate() {
-        assert_eq!(
-            s.image,
-            b.sample(10 + i as u64).image,
-            "stream order broken at {i}"
-        );
+        assert_eq!(s.image, b.sample(10 + i as u64).image, "stream order broken at {i}");
     }
 }
 
@@ -106,14 +93,8 @@ fn expect_error(dir: &Path, needle: &str, file: &str) {
         Ok(_) => panic!("expected an error naming {file}"),
         Err(e) => {
             let msg = e.to_string();
-            assert!(
-                msg.contains(file) && msg.contains(needle),
-                "unexpected message: {msg}"
-            );
-            assert!(matches!(
-                e,
-                DatasetError::Invalid { .. } | DatasetError::Unreadable { .. }
-            ));
+            assert!(msg.contains(file) && msg.contains(needle), "unexpected message: {msg}");
+            assert!(matches!(e, DatasetError::Invalid { .. } | DatasetError::Unreadable { .. }));
         }
     }
 }
@@ -128,20 +109,14 @@ fn bad_data_sets_are_refused_with_the_file_named() {
 
     std::fs::write(&label, "{\"u\": 1, ").unwrap();
     expect_error(root, "does not parse", "label.json");
-    std::fs::write(
-        &label,
-        r#"{"u": 10, "v": 10, "theta_deg": 0, "keypoints": [[500, 10]]}"#,
-    )
-    .unwrap();
+    std::fs::write(&label, r#"{"u": 10, "v": 10, "theta_deg": 0, "keypoints": [[500, 10]]}"#).unwrap();
     expect_error(root, "keypoint 0", "label.json");
     std::fs::write(&label, &good_label).unwrap();
 
     let mask = root.join("annotated/mask.png");
     image::GrayImage::new(10, 10).save(&mask).unwrap();
     expect_error(root, "mask is 10x10", "mask.png");
-    image::GrayImage::new(toy::TOY_SIZE.0, toy::TOY_SIZE.1)
-        .save(&mask)
-        .unwrap();
+    image::GrayImage::new(toy::TOY_SIZE.0, toy::TOY_SIZE.1).save(&mask).unwrap();
     expect_error(root, "mask is empty", "mask.png");
     std::fs::write(&mask, b"not a png").unwrap();
     expect_error(root, "not a readable image", "mask.png");

@@ -19,25 +19,15 @@ pub struct Batch {
 impl Batch {
     /// Stacks samples (all of one size and heatmap count).
     pub fn new(samples: &[SyntheticSample], device: Device) -> Self {
-        let images = frames_to_tensor(
-            &samples.iter().map(|s| &s.image).collect::<Vec<_>>(),
-            device,
-        );
+        let images = frames_to_tensor(&samples.iter().map(|s| &s.image).collect::<Vec<_>>(), device);
         let masks = frames_to_tensor(&samples.iter().map(|s| &s.mask).collect::<Vec<_>>(), device);
         let heatmaps: Vec<_> = samples.iter().flat_map(|s| s.heatmaps.iter()).collect();
         let (n, k) = (samples.len() as i64, samples[0].heatmaps.len() as i64);
         let size = images.size();
         let heatmaps = frames_to_tensor(&heatmaps, device).view([n, k, size[2], size[3]]);
-        let poses: Vec<f32> = samples
-            .iter()
-            .flat_map(|s| [s.pose.u as f32, s.pose.v as f32, s.pose.theta_deg as f32])
-            .collect();
+        let poses: Vec<f32> =
+            samples.iter().flat_map(|s| [s.pose.u as f32, s.pose.v as f32, s.pose.theta_deg as f32]).collect();
         let poses = Tensor::from_slice(&poses).view([n, 3]).to_device(device);
-        Self {
-            images,
-            poses,
-            masks,
-            heatmaps,
-        }
+        Self { images, poses, masks, heatmaps }
     }
 }

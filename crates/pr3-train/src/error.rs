@@ -12,8 +12,5 @@ pub enum TrainError {
     #[error("{0}")]
     Invalid(String),
     #[error("{}: {source}", path.display())]
-    Io {
-        path: std::path::PathBuf,
-        source: std::io::Error,
-    },
+    Io { path: std::path::PathBuf, source: std::io::Error },
 }

@@ -28,10 +28,7 @@ pub fn evaluate_test_split(
     symmetry: u32,
 ) -> Result<EvalReport, TrainError> {
     let items = Dataset::test_split(dataset_root)?;
-    let images = items
-        .iter()
-        .map(|item| read_image(&item.path))
-        .collect::<Result<Vec<_>, _>>()?;
+    let images = items.iter().map(|item| read_image(&item.path)).collect::<Result<Vec<_>, _>>()?;
     // One warm-up run: the first call pays for libtorch's lazy initialisation.
     let _ = estimator.estimate(std::slice::from_ref(&images[0]));
     let started = Instant::now();
@@ -42,15 +39,10 @@ pub fn evaluate_test_split(
     let elapsed = started.elapsed().as_secs_f64();
     let mut out = Vec::with_capacity(items.len());
     for ((item, pred), image) in items.into_iter().zip(predictions).zip(&images) {
-        let errors =
-            PoseErrors::measure(&pred, &item.pose, (image.width(), image.height()), symmetry);
+        let errors = PoseErrors::measure(&pred, &item.pose, (image.width(), image.height()), symmetry);
         out.push((item, pred, errors));
     }
     let errors: Vec<_> = out.iter().map(|(_, _, e)| *e).collect();
     let metrics = PoseMetrics::aggregate(&errors).expect("test split is not empty");
-    Ok(EvalReport {
-        metrics,
-        fps: out.len() as f64 / elapsed,
-        items: out,
-    })
+    Ok(EvalReport { metrics, fps: out.len() as f64 / elapsed, items: out })
 }

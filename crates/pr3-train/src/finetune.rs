@@ -9,7 +9,7 @@
 
 use crate::batch::Batch;
 use crate::config::TrainConfig;
-use crate::progress::epoch_bar;
+use crate::progress::EpochProgress;
 use crate::schedule::learning_rate;
 use crate::shift::translate;
 use crate::trainer::{combine, supervised_terms, FINETUNE_OFFSET};
@@ -26,11 +26,7 @@ use tch::{nn, nn::OptimizerConfig, Device, Tensor};
 
 /// Reads every unlabeled image of the data set at network input size.
 pub fn load_unlabeled(dataset: &Dataset, net: &NetConfig) -> Result<Vec<GrayFrame>, TrainError> {
-    dataset
-        .unlabeled
-        .iter()
-        .map(|path| Ok(frame_for(net, &read_image(path)?)))
-        .collect()
+    dataset.unlabeled.iter().map(|path| Ok(frame_for(net, &read_image(path)?))).collect()
 }
 
 /// Runs the fine-tuning epochs; returns the last step's loss.
@@ -49,59 +45,30 @@ pub fn finetune(
     let total = steps_per_epoch * cfg.finetune_epochs;
     let heatmap_head = net.config().head == PoseHead::Heatmap;
     let symmetry = net.config().symmetry_order;
-    let max_shift = (
-        (cfg.max_shift * cfg.net.input_width as f64) as i64,
-        (cfg.max_shift * cfg.net.input_height as f64) as i64,
-    );
+    let max_shift =
+        ((cfg.max_shift * cfg.net.input_width as f64) as i64, (cfg.max_shift * cfg.net.input_height as f64) as i64);
     let mut step = 0;
     let mut last = f64::NAN;
     for epoch in 0..cfg.finetune_epochs {
         let first = FINETUNE_OFFSET + epoch as u64 * cfg.finetune_samples;
-        let mut stream = SampleStream::start(
-            Arc::clone(synth),
-            first,
-            cfg.finetune_samples,
-            cfg.workers,
-            64,
-        );
-        let bar = epoch_bar(
-            "fine-tune",
-            epoch,
-            cfg.finetune_epochs,
-            steps_per_epoch as u64,
-        );
+        let mut stream = SampleStream::start(Arc::clone(synth), first, cfg.finetune_samples, cfg.workers, 64);
+        let mut progress = EpochProgress::start("fine-tune", epoch, cfg.finetune_epochs, steps_per_epoch as u64);
         let mut running = 0.0;
         for i in 0..steps_per_epoch {
             let samples: Vec<_> = stream.by_ref().take(cfg.batch_size).collect();
             let labeled = Batch::new(&samples, device);
-            let picked: Vec<&GrayFrame> = (0..cfg.batch_size)
-                .map(|_| &unlabeled[rng.gen_range(0..unlabeled.len())])
-                .collect();
+            let picked: Vec<&GrayFrame> =
+                (0..cfg.batch_size).map(|_| &unlabeled[rng.gen_range(0..unlabeled.len())]).collect();
             let original = frames_to_tensor(&picked, device);
             let shifts: Vec<(i64, i64)> = (0..cfg.batch_size)
-                .map(|_| {
-                    (
-                        rng.gen_range(-max_shift.0..=max_shift.0),
-                        rng.gen_range(-max_shift.1..=max_shift.1),
-                    )
-                })
+                .map(|_| (rng.gen_range(-max_shift.0..=max_shift.0), rng.gen_range(-max_shift.1..=max_shift.1)))
                 .collect();
             let shifted = translate(&original, &shifts);
-            let shift_t = Tensor::from_slice(
-                &shifts
-                    .iter()
-                    .flat_map(|&(u, v)| [u as f32, v as f32])
-                    .collect::<Vec<_>>(),
-            )
-            .view([cfg.batch_size as i64, 2])
-            .to_device(device);
-            opt.set_lr(learning_rate(
-                cfg.finetune_learning_rate,
-                step,
-                total,
-                0,
-                0.1,
-            ));
+            let shift_t =
+                Tensor::from_slice(&shifts.iter().flat_map(|&(u, v)| [u as f32, v as f32]).collect::<Vec<_>>())
+                    .view([cfg.batch_size as i64, 2])
+                    .to_device(device);
+            opt.set_lr(learning_rate(cfg.finetune_learning_rate, step, total, 0, 0.1));
 
             // One forward over labeled, original and translated images, so batch
             // norm sees them together (the paper mixes them in each batch).
@@ -113,25 +80,15 @@ pub fn finetune(
             let loss = match &out.maps {
                 Some(maps) => {
                     let labeled_maps = maps.narrow(0, 0, n);
-                    let supervised = combine(
-                        awl,
-                        cfg,
-                        &supervised_terms(&pose(0), Some(&labeled_maps), &labeled, cfg, symmetry),
-                    );
+                    let supervised =
+                        combine(awl, cfg, &supervised_terms(&pose(0), Some(&labeled_maps), &labeled, cfg, symmetry));
                     // The target: the original image's heatmaps, held fixed, moved by Δ.
                     let k = maps.size()[1] - 1;
                     let target = translate(&maps.narrow(0, n, n).narrow(1, 1, k).detach(), &shifts);
-                    let lh = map_loss(
-                        &maps.narrow(0, 2 * n, n).narrow(1, 1, k),
-                        &target,
-                        cfg.heatmap_positive_weight,
-                    ) * cfg.heatmap_loss_scale;
+                    let lh = map_loss(&maps.narrow(0, 2 * n, n).narrow(1, 1, k), &target, cfg.heatmap_positive_weight)
+                        * cfg.heatmap_loss_scale;
                     // Each consistency term weighs like its supervised task (eq. 5's σ).
-                    let (lc, lh) = if cfg.awl {
-                        (awl.scale(0, &lc), awl.scale(2, &lh))
-                    } else {
-                        (lc, lh)
-                    };
+                    let (lc, lh) = if cfg.awl { (awl.scale(0, &lc), awl.scale(2, &lh)) } else { (lc, lh) };
                     supervised + (lc + lh) * cfg.consistency_weight
                 }
                 // The paper (eq. 8): L_P on the labeled part plus λ·L_C, auxiliary branch off.
@@ -141,10 +98,9 @@ pub fn finetune(
             last = loss.double_value(&[]);
             running += last;
             step += 1;
-            bar.inc(1);
-            bar.set_message(format!("loss {:.4}", running / (i + 1) as f64));
+            progress.step(running / (i + 1) as f64);
         }
-        bar.finish_and_clear();
+        progress.finish();
         eprintln!(
             "fine-tune epoch {}/{}: loss {:.4}",
             epoch + 1,

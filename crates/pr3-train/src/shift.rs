@@ -8,11 +8,7 @@ use tch::Tensor;
 pub fn translate(images: &Tensor, shifts: &[(i64, i64)]) -> Tensor {
     let size = images.size();
     let (h, w) = (size[2], size[3]);
-    let pad = shifts
-        .iter()
-        .map(|&(du, dv)| du.abs().max(dv.abs()))
-        .max()
-        .unwrap_or(0);
+    let pad = shifts.iter().map(|&(du, dv)| du.abs().max(dv.abs())).max().unwrap_or(0);
     if pad == 0 {
         return images.shallow_clone();
     }
@@ -21,12 +17,7 @@ pub fn translate(images: &Tensor, shifts: &[(i64, i64)]) -> Tensor {
     let moved: Vec<Tensor> = shifts
         .iter()
         .enumerate()
-        .map(|(i, &(du, dv))| {
-            padded
-                .get(i as i64)
-                .narrow(2, pad - du, w)
-                .narrow(1, pad - dv, h)
-        })
+        .map(|(i, &(du, dv))| padded.get(i as i64).narrow(2, pad - du, w).narrow(1, pad - dv, h))
         .collect();
     Tensor::stack(&moved, 0)
 }

@@ -4,7 +4,7 @@
 use crate::batch::Batch;
 use crate::config::TrainConfig;
 use crate::finetune::{finetune, load_unlabeled};
-use crate::progress::epoch_bar;
+use crate::progress::EpochProgress;
 use crate::schedule::learning_rate;
 use crate::TrainError;
 use pr3_net::checkpoint::{save_checkpoint, Checkpoint};
@@ -49,11 +49,7 @@ pub struct TrainReport {
 
 /// The network configuration for a data set: heatmap count, keypoint geometry and
 /// symmetry come from its annotation.
-pub fn net_config_for(
-    cfg: &TrainConfig,
-    synth: &Synthesizer,
-    symmetry_order: u32,
-) -> Result<NetConfig, TrainError> {
+pub fn net_config_for(cfg: &TrainConfig, synth: &Synthesizer, symmetry_order: u32) -> Result<NetConfig, TrainError> {
     let reference = synth.annotated_points().to_vec();
     let (offsets, distances) = keypoint_geometry(&reference, synth.annotated_pose().theta_deg);
     let net = NetConfig {
@@ -79,11 +75,7 @@ pub(crate) fn supervised_terms(
     let lp = pose_loss(pose, &batch.poses, symmetry);
     let Some(maps) = maps else { return vec![lp] };
     let ls = map_loss(&maps.narrow(1, 0, 1), &batch.masks, 0.0);
-    let lk = map_loss(
-        &maps.narrow(1, 1, batch.heatmaps.size()[1]),
-        &batch.heatmaps,
-        cfg.heatmap_positive_weight,
-    );
+    let lk = map_loss(&maps.narrow(1, 1, batch.heatmaps.size()[1]), &batch.heatmaps, cfg.heatmap_positive_weight);
     vec![lp, ls, lk * cfg.heatmap_loss_scale]
 }
 
@@ -92,58 +84,28 @@ pub(crate) fn combine(awl: &AdaptiveWeights, cfg: &TrainConfig, terms: &[Tensor]
     if cfg.awl && terms.len() > 1 {
         awl.combine(terms)
     } else {
-        terms
-            .iter()
-            .fold(Tensor::from(0.0f32).to_device(terms[0].device()), |a, b| {
-                a + b
-            })
+        terms.iter().fold(Tensor::from(0.0f32).to_device(terms[0].device()), |a, b| a + b)
     }
 }
 
 /// The supervised loss of one batch.
-pub(crate) fn supervised_loss(
-    net: &Pr3Net,
-    awl: &AdaptiveWeights,
-    batch: &Batch,
-    cfg: &TrainConfig,
-) -> Tensor {
+pub(crate) fn supervised_loss(net: &Pr3Net, awl: &AdaptiveWeights, batch: &Batch, cfg: &TrainConfig) -> Tensor {
     let out = net.forward(&batch.images, true, net.config().auxiliary);
-    combine(
-        awl,
-        cfg,
-        &supervised_terms(
-            &out.pose,
-            out.maps.as_ref(),
-            batch,
-            cfg,
-            net.config().symmetry_order,
-        ),
-    )
+    combine(awl, cfg, &supervised_terms(&out.pose, out.maps.as_ref(), batch, cfg, net.config().symmetry_order))
 }
 
 /// Trains on `dataset` and writes the model folder `out` atomically: everything
 /// goes into a temporary sibling folder that is renamed into place at the end,
 /// so `out` is never half-written.
-pub fn train(
-    dataset: &Dataset,
-    cfg: &TrainConfig,
-    device: Device,
-    out: &Path,
-) -> Result<TrainReport, TrainError> {
+pub fn train(dataset: &Dataset, cfg: &TrainConfig, device: Device, out: &Path) -> Result<TrainReport, TrainError> {
     let started = Instant::now();
     if cfg.batch_size == 0 || cfg.train_samples < cfg.batch_size as u64 {
-        return Err(TrainError::Invalid(
-            "batch size must be between 1 and the samples per epoch".into(),
-        ));
+        return Err(TrainError::Invalid("batch size must be between 1 and the samples per epoch".into()));
     }
     let synth = Arc::new(Synthesizer::new(dataset, cfg.synthesis.clone(), cfg.seed));
     let net_cfg = net_config_for(cfg, &synth, dataset.meta.symmetry_order)?;
     // Fail on unreadable unlabeled images now, not after the supervised stage.
-    let unlabeled = if cfg.ssf && cfg.finetune_epochs > 0 {
-        load_unlabeled(dataset, &net_cfg)?
-    } else {
-        vec![]
-    };
+    let unlabeled = if cfg.ssf && cfg.finetune_epochs > 0 { load_unlabeled(dataset, &net_cfg)? } else { vec![] };
     if cfg.ssf && cfg.finetune_epochs > 0 && unlabeled.is_empty() {
         return Err(TrainError::Invalid(format!(
             "{}: no unlabeled images for fine-tuning (use --no-ssf to train without)",
@@ -163,41 +125,24 @@ pub fn train(
     let mut last_loss = f64::NAN;
     let mut epoch_losses = Vec::with_capacity(cfg.epochs);
     for epoch in 0..cfg.epochs {
-        let first = if cfg.fresh_samples {
-            epoch as u64 * cfg.train_samples
-        } else {
-            0
-        };
-        let mut stream = SampleStream::start(
-            Arc::clone(&synth),
-            first,
-            cfg.train_samples,
-            cfg.workers,
-            LOOKAHEAD,
-        );
-        let bar = epoch_bar("train", epoch, cfg.epochs, steps_per_epoch as u64);
+        let first = if cfg.fresh_samples { epoch as u64 * cfg.train_samples } else { 0 };
+        let mut stream = SampleStream::start(Arc::clone(&synth), first, cfg.train_samples, cfg.workers, LOOKAHEAD);
+        let mut progress = EpochProgress::start("train", epoch, cfg.epochs, steps_per_epoch as u64);
         let mut running = 0.0;
         for i in 0..steps_per_epoch {
             let wait = Instant::now();
             let samples: Vec<_> = stream.by_ref().take(cfg.batch_size).collect();
             data_wait += wait.elapsed();
             let batch = Batch::new(&samples, device);
-            opt.set_lr(learning_rate(
-                cfg.learning_rate,
-                step,
-                total_steps,
-                total_steps / 50,
-                0.05,
-            ));
+            opt.set_lr(learning_rate(cfg.learning_rate, step, total_steps, total_steps / 50, 0.05));
             let loss = supervised_loss(&net, &awl, &batch, cfg);
             opt.backward_step(&loss);
             last_loss = loss.double_value(&[]);
             running += last_loss;
             step += 1;
-            bar.inc(1);
-            bar.set_message(format!("loss {:.4}", running / (i + 1) as f64));
+            progress.step(running / (i + 1) as f64);
         }
-        bar.finish_and_clear();
+        progress.finish();
         epoch_losses.push(running / steps_per_epoch.max(1) as f64);
         eprintln!(
             "train epoch {}/{}: loss {:.4}, {:.0} s elapsed",
@@ -240,22 +185,11 @@ pub fn train(
 }
 
 /// Metrics on the held-back synthetic split, at 448×300 scale.
-pub fn validate(
-    net: &Pr3Net,
-    synth: &Arc<Synthesizer>,
-    cfg: &TrainConfig,
-    device: Device,
-) -> PoseMetrics {
+pub fn validate(net: &Pr3Net, synth: &Arc<Synthesizer>, cfg: &TrainConfig, device: Device) -> PoseMetrics {
     let input = (cfg.net.input_width, cfg.net.input_height);
     let symmetry = net.config().symmetry_order;
     let mut errors = Vec::with_capacity(cfg.val_samples as usize);
-    let stream = SampleStream::start(
-        Arc::clone(synth),
-        VALIDATION_OFFSET,
-        cfg.val_samples,
-        cfg.workers,
-        LOOKAHEAD,
-    );
+    let stream = SampleStream::start(Arc::clone(synth), VALIDATION_OFFSET, cfg.val_samples, cfg.workers, LOOKAHEAD);
     let samples: Vec<_> = stream.collect();
     for chunk in samples.chunks(16) {
         let batch = Batch::new(chunk, device);
@@ -277,14 +211,8 @@ fn write_model_dir(
         let path = path.to_path_buf();
         move |source| TrainError::Io { path, source }
     };
-    let name = out
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "model".into());
-    let parent = out
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
+    let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "model".into());
+    let parent = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     std::fs::create_dir_all(parent).map_err(io(parent))?;
     let staging = parent.join(format!(".{name}.partial-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&staging);

@@ -57,15 +57,7 @@ fn short_training_beats_an_untrained_model() {
     // A few hundred steps teach the position; the angle of the flatten-and-FC
     // regression needs far longer (see bench/RESULTS.md), so only position and the
     // training loss are held to a margin here.
-    assert!(
-        after.ape < 0.6 * before.ape,
-        "APE {:.2} not clearly below untrained {:.2}",
-        after.ape,
-        before.ape
-    );
+    assert!(after.ape < 0.6 * before.ape, "APE {:.2} not clearly below untrained {:.2}", after.ape, before.ape);
     let (first, last) = (report.epoch_losses[0], *report.epoch_losses.last().unwrap());
-    assert!(
-        last < 0.85 * first,
-        "supervised loss did not fall: {first:.2} -> {last:.2}"
-    );
+    assert!(last < 0.85 * first, "supervised loss did not fall: {first:.2} -> {last:.2}");
 }

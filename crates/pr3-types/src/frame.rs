@@ -13,11 +13,7 @@ pub struct GrayFrame {
 impl GrayFrame {
     /// A frame of `width`×`height` filled with `value`.
     pub fn filled(width: u32, height: u32, value: f32) -> Self {
-        Self {
-            width,
-            height,
-            data: vec![value; (width * height) as usize],
-        }
+        Self { width, height, data: vec![value; (width * height) as usize] }
     }
 
     /// Converts an image to grayscale and resizes it to `width`×`height` with a
@@ -30,11 +26,7 @@ impl GrayFrame {
         } else {
             image::imageops::resize(&gray, width, height, FilterType::Triangle)
         };
-        Self {
-            width,
-            height,
-            data: resized.into_raw(),
-        }
+        Self { width, height, data: resized.into_raw() }
     }
 
     /// The value at integer pixel (x, y).
@@ -49,22 +41,14 @@ impl GrayFrame {
     #[inline]
     pub fn sample_reflect(&self, x: f32, y: f32) -> f32 {
         let (w, h) = (self.width as i64, self.height as i64);
-        bilinear(x, y, |i, j| {
-            self.data[(reflect(j, h) * w + reflect(i, w)) as usize]
-        })
+        bilinear(x, y, |i, j| self.data[(reflect(j, h) * w + reflect(i, w)) as usize])
     }
 
     /// Samples bilinearly, with zero outside the image (for masks and heatmaps).
     #[inline]
     pub fn sample_zero(&self, x: f32, y: f32) -> f32 {
         let (w, h) = (self.width as i64, self.height as i64);
-        bilinear(x, y, |i, j| {
-            if i < 0 || j < 0 || i >= w || j >= h {
-                0.0
-            } else {
-                self.data[(j * w + i) as usize]
-            }
-        })
+        bilinear(x, y, |i, j| if i < 0 || j < 0 || i >= w || j >= h { 0.0 } else { self.data[(j * w + i) as usize] })
     }
 }
 
@@ -101,11 +85,7 @@ mod tests {
 
     #[test]
     fn bilinear_sampling_at_centres_and_between() {
-        let f = GrayFrame {
-            width: 2,
-            height: 1,
-            data: vec![0.0, 1.0],
-        };
+        let f = GrayFrame { width: 2, height: 1, data: vec![0.0, 1.0] };
         assert_eq!(f.sample_reflect(0.5, 0.5), 0.0);
         assert_eq!(f.sample_reflect(1.5, 0.5), 1.0);
         assert!((f.sample_reflect(1.0, 0.5) - 0.5).abs() < 1e-6);

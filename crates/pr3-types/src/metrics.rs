@@ -21,20 +21,12 @@ pub struct PoseErrors {
 impl PoseErrors {
     /// Measures a prediction against the truth, both in native pixels of an image of
     /// `native` size (width, height).
-    pub fn measure(
-        predicted: &ImagePose,
-        truth: &ImagePose,
-        native: (u32, u32),
-        symmetry: u32,
-    ) -> Self {
+    pub fn measure(predicted: &ImagePose, truth: &ImagePose, native: (u32, u32), symmetry: u32) -> Self {
         let sx = METRIC_SCALE.0 as f64 / native.0 as f64;
         let sy = METRIC_SCALE.1 as f64 / native.1 as f64;
         let du = (predicted.u - truth.u) * sx;
         let dv = (predicted.v - truth.v) * sy;
-        Self {
-            position_px: du.hypot(dv),
-            angle_deg: angle_error_deg(predicted.theta_deg, truth.theta_deg, symmetry),
-        }
+        Self { position_px: du.hypot(dv), angle_deg: angle_error_deg(predicted.theta_deg, truth.theta_deg, symmetry) }
     }
 
     /// True when both errors are under the success threshold.
@@ -89,22 +81,10 @@ mod tests {
     #[test]
     fn aggregates_hand_computed_set() {
         let errors = [
-            PoseErrors {
-                position_px: 1.0,
-                angle_deg: 2.0,
-            },
-            PoseErrors {
-                position_px: 3.0,
-                angle_deg: 4.0,
-            },
-            PoseErrors {
-                position_px: 11.0,
-                angle_deg: 0.0,
-            },
-            PoseErrors {
-                position_px: 1.0,
-                angle_deg: 30.0,
-            },
+            PoseErrors { position_px: 1.0, angle_deg: 2.0 },
+            PoseErrors { position_px: 3.0, angle_deg: 4.0 },
+            PoseErrors { position_px: 11.0, angle_deg: 0.0 },
+            PoseErrors { position_px: 1.0, angle_deg: 30.0 },
         ];
         let m = PoseMetrics::aggregate(&errors).unwrap();
         assert_eq!(m.n, 4);

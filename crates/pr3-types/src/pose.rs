@@ -15,11 +15,7 @@ pub struct ImagePose {
 impl ImagePose {
     /// Creates a pose, wrapping the angle into [0, 360).
     pub fn new(u: f64, v: f64, theta_deg: f64) -> Self {
-        Self {
-            u,
-            v,
-            theta_deg: crate::wrap_deg_360(theta_deg),
-        }
+        Self { u, v, theta_deg: crate::wrap_deg_360(theta_deg) }
     }
 
     /// Rescales the position from one image size to another (per axis, as a plain

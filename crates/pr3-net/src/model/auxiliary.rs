@@ -34,10 +34,7 @@ impl AuxiliaryBranch {
             })
             .collect();
         let last = config.decoder_widths[3];
-        let cfg = nn::ConvConfig {
-            padding: 1,
-            ..Default::default()
-        };
+        let cfg = nn::ConvConfig { padding: 1, ..Default::default() };
         Self {
             blocks,
             cbam: Cbam::new(&(path / "cbam"), last),

@@ -16,15 +16,8 @@ impl Cbam {
     /// Builds a CBAM; the MLP's hidden size is channels/8 (at least 4).
     pub fn new(path: &nn::Path, channels: i64) -> Self {
         let hidden = (channels / 8).max(4);
-        let one = nn::ConvConfig {
-            bias: false,
-            ..Default::default()
-        };
-        let seven = nn::ConvConfig {
-            padding: 3,
-            bias: false,
-            ..Default::default()
-        };
+        let one = nn::ConvConfig { bias: false, ..Default::default() };
+        let seven = nn::ConvConfig { padding: 3, bias: false, ..Default::default() };
         Self {
             fc1: nn::conv2d(path / "channel_fc1", channels, hidden, 1, one),
             fc2: nn::conv2d(path / "channel_fc2", hidden, channels, 1, one),

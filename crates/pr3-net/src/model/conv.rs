@@ -12,12 +12,7 @@ pub struct ConvBnRelu {
 impl ConvBnRelu {
     /// A layer from `input` to `output` channels with the given stride.
     pub fn new(path: &nn::Path, input: i64, output: i64, stride: i64) -> Self {
-        let cfg = nn::ConvConfig {
-            padding: 1,
-            stride,
-            bias: false,
-            ..Default::default()
-        };
+        let cfg = nn::ConvConfig { padding: 1, stride, bias: false, ..Default::default() };
         Self {
             conv: nn::conv2d(path / "conv", input, output, 3, cfg),
             bn: nn::batch_norm2d(path / "bn", output, Default::default()),

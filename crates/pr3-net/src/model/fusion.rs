@@ -25,20 +25,8 @@ pub fn fuse(images: &Tensor, coord_maps: bool) -> Tensor {
     let size = images.size();
     let (n, h, w) = (size[0], size[2], size[3]);
     let (cu, cv) = coordinate_maps(h, w, images.device());
-    let (cu, cv) = (
-        cu.expand([n, 1, h, w], false),
-        cv.expand([n, 1, h, w], false),
-    );
-    Tensor::cat(
-        &[
-            images.shallow_clone(),
-            images * &cu,
-            images + &cu,
-            images * &cv,
-            images + &cv,
-        ],
-        1,
-    )
+    let (cu, cv) = (cu.expand([n, 1, h, w], false), cv.expand([n, 1, h, w], false));
+    Tensor::cat(&[images.shallow_clone(), images * &cu, images + &cu, images * &cv, images + &cv], 1)
 }
 
 #[cfg(test)]

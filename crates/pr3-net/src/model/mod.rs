@@ -36,15 +36,8 @@ impl Pr3Net {
     pub fn new(path: &nn::Path, config: &NetConfig) -> Self {
         let encoder = encoder::Encoder::new(&(path / "encoder"), config);
         let regression = regression::RegressionBranch::new(&(path / "regression"), config);
-        let auxiliary = config
-            .auxiliary
-            .then(|| auxiliary::AuxiliaryBranch::new(&(path / "auxiliary"), config));
-        Self {
-            config: config.clone(),
-            encoder,
-            regression,
-            auxiliary,
-        }
+        let auxiliary = config.auxiliary.then(|| auxiliary::AuxiliaryBranch::new(&(path / "auxiliary"), config));
+        Self { config: config.clone(), encoder, regression, auxiliary }
     }
 
     /// The configuration it was built from.
@@ -57,9 +50,7 @@ impl Pr3Net {
     pub fn forward(&self, images: &Tensor, train: bool, with_maps: bool) -> NetOutput {
         let fused = fusion::fuse(images, self.config.coord_maps);
         let features = self.encoder.forward_t(&fused, train);
-        let raw = self
-            .regression
-            .forward_t(features.last().expect("five encoder blocks"), train);
+        let raw = self.regression.forward_t(features.last().expect("five encoder blocks"), train);
         let pose = regression::to_pose(&raw, &self.config);
         let maps = match (&self.auxiliary, with_maps) {
             (Some(aux), true) => Some(aux.forward_t(&features, train)),

@@ -55,11 +55,7 @@ impl ModuleT for RegressionBranch {
             }
         }
         let x = self.cbam2.forward(&x).flatten(1, -1);
-        x.apply(&self.fc1)
-            .relu()
-            .apply(&self.fc2)
-            .relu()
-            .apply(&self.fc3)
+        x.apply(&self.fc1).relu().apply(&self.fc2).relu().apply(&self.fc3)
     }
 }
 
@@ -67,8 +63,8 @@ impl ModuleT for RegressionBranch {
 /// pixels and θ = 180·r2 degrees, so that a freshly initialised layer (outputs
 /// near 0) predicts the image centre and every target is O(1) in raw units.
 pub fn to_pose(raw: &Tensor, config: &NetConfig) -> Tensor {
-    let scale = Tensor::from_slice(&[config.input_width as f32, config.input_height as f32, 180.0])
-        .to_device(raw.device());
+    let scale =
+        Tensor::from_slice(&[config.input_width as f32, config.input_height as f32, 180.0]).to_device(raw.device());
     let offset = Tensor::from_slice(&[0.5f32, 0.5, 0.0]).to_device(raw.device());
     (raw + offset) * scale
 }
