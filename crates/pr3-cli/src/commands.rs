@@ -150,7 +150,13 @@ pub fn eval(model: &Path, dataset: &Path, json: bool, details: Option<&Path>, de
     Ok(())
 }
 
-pub fn predict(model: &Path, images: &[PathBuf], out: Option<&Path>, device_arg: DeviceArg) -> Result<()> {
+pub fn predict(
+    model: &Path,
+    images: &[PathBuf],
+    out: Option<&Path>,
+    maps_dir: Option<&Path>,
+    device_arg: DeviceArg,
+) -> Result<()> {
     let estimator = Estimator::load(model, device(device_arg)?).context("cannot load the model")?;
     // Read everything first: a bad file fails the command before anything is written.
     let decoded = images.iter().map(|p| read_image(p)).collect::<Result<Vec<_>, _>>()?;
@@ -162,6 +168,9 @@ pub fn predict(model: &Path, images: &[PathBuf], out: Option<&Path>, device_arg:
             bail!("{}: file name contains a character that CSV would have to quote", path.display());
         }
         text.push_str(&format!("{name},{:.4},{:.4},{:.4}\n", pose.u, pose.v, pose.theta_deg));
+        if let (Some(dir), Some(maps)) = (maps_dir, estimator.maps(image)) {
+            write_maps(dir, &name, &maps)?;
+        }
     }
     match out {
         None => std::io::stdout().write_all(text.as_bytes())?,
@@ -195,5 +204,26 @@ pub fn synth(
     let written = pr3_synth::write::write_samples(out, samples.iter().map(|(i, s)| (*i, s)))
         .with_context(|| format!("cannot write samples to {}", out.display()))?;
     eprintln!("wrote {written} samples to {} (image, _mask, _overlay PNGs and labels.csv)", out.display());
+    Ok(())
+}
+
+/// Writes the foreground map and each heatmap (min-max stretched) side by side.
+fn write_maps(dir: &Path, name: &str, maps: &[pr3_types::GrayFrame]) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let (w, h) = (maps[0].width, maps[0].height);
+    let mut sheet = image::GrayImage::new(w * maps.len() as u32, h);
+    for (k, map) in maps.iter().enumerate() {
+        let (lo, hi) = map.data.iter().fold((f32::MAX, f32::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+        let span = (hi - lo).max(1e-6);
+        for y in 0..h {
+            for x in 0..w {
+                let v = ((map.at(x, y) - lo) / span * 255.0) as u8;
+                sheet.put_pixel(k as u32 * w + x, y, image::Luma([v]));
+            }
+        }
+    }
+    let stem = Path::new(name).file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let path = dir.join(format!("{stem}_maps.png"));
+    sheet.save(&path).with_context(|| format!("cannot write {}", path.display()))?;
     Ok(())
 }

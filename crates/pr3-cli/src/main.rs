@@ -81,6 +81,9 @@ enum Command {
         /// Output CSV (default: standard output).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Also write each image's foreground and heatmap outputs as PNGs here.
+        #[arg(long)]
+        maps: Option<PathBuf>,
         #[arg(long, value_enum, default_value = "cpu")]
         device: DeviceArg,
     },
@@ -110,7 +113,9 @@ fn main() -> ExitCode {
         Command::Eval { model, dataset, json, details, device } => {
             commands::eval(&model, &dataset, json, details.as_deref(), device)
         }
-        Command::Predict { model, images, out, device } => commands::predict(&model, &images, out.as_deref(), device),
+        Command::Predict { model, images, out, maps, device } => {
+            commands::predict(&model, &images, out.as_deref(), maps.as_deref(), device)
+        }
         Command::Synth { dataset, out, n, preset, synthesis, seed } => {
             commands::synth(&dataset, &out, n, preset, synthesis, seed)
         }

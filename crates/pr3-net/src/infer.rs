@@ -48,6 +48,19 @@ impl Estimator {
             .map(|(p, img)| p.rescaled((cfg.input_width, cfg.input_height), (img.width(), img.height())))
             .collect()
     }
+
+    /// The auxiliary branch's maps for one image (foreground, then heatmaps), each
+    /// a frame at network input size; `None` for a model without the branch.
+    pub fn maps(&self, image: &DynamicImage) -> Option<Vec<pr3_types::GrayFrame>> {
+        if !self.checkpoint.net.auxiliary {
+            return None;
+        }
+        let frame = frame_for(&self.checkpoint.net, image);
+        let input = frames_to_tensor(&[&frame], self.device);
+        let maps = tch::no_grad(|| self.net.forward(&input, false, true)).maps?;
+        let maps = maps.get(0).to_device(Device::Cpu);
+        Some((0..maps.size()[0]).map(|c| crate::preprocess::tensor_to_frame(&maps.get(c))).collect())
+    }
 }
 
 /// Runs `net` in evaluation mode on an N×1×H×W input and returns poses in input
