@@ -41,6 +41,9 @@ pub struct TrainArgs {
     /// Override the preset's synthesis.
     #[arg(long, value_enum)]
     synthesis: Option<SynthesisArg>,
+    /// Override the network input size, as WIDTHxHEIGHT (for example 112x75).
+    #[arg(long, value_parser = parse_size)]
+    input: Option<(u32, u32)>,
     /// Override the supervised epochs.
     #[arg(long)]
     epochs: Option<usize>,
@@ -81,6 +84,12 @@ pub fn train(args: TrainArgs) -> Result<()> {
             HeadArg::Heatmap => PoseHead::Heatmap,
         };
     }
+    if let Some((w, h)) = args.input {
+        let augment = cfg.synthesis.augment.clone();
+        cfg.net.input_width = w;
+        cfg.net.input_height = h;
+        cfg.synthesis = SynthConfig { augment, ..SynthConfig::paper(w, h) };
+    }
     if let Some(s) = args.synthesis {
         cfg.synthesis.augment = synthesis_for(s, &cfg).augment;
     }
@@ -107,6 +116,16 @@ pub fn train(args: TrainArgs) -> Result<()> {
         report.data_wait_s
     );
     Ok(())
+}
+
+/// Parses WIDTHxHEIGHT.
+fn parse_size(text: &str) -> Result<(u32, u32), String> {
+    let parsed = text.split_once(['x', 'X']).and_then(|(w, h)| Some((w.trim().parse().ok()?, h.trim().parse().ok()?)));
+    match parsed {
+        Some((w, h)) if w >= 32 && h >= 32 => Ok((w, h)),
+        Some(_) => Err(format!("input size {text} is too small: at least 32x32")),
+        None => Err(format!("input size {text:?} is not WIDTHxHEIGHT (for example 112x75)")),
+    }
 }
 
 fn synthesis_for(s: SynthesisArg, cfg: &TrainConfig) -> SynthConfig {
