@@ -246,3 +246,16 @@ fn write_maps(dir: &Path, name: &str, maps: &[pr3_types::GrayFrame]) -> Result<(
     sheet.save(&path).with_context(|| format!("cannot write {}", path.display()))?;
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::parse_size;
+
+    #[test]
+    fn input_sizes_parse_or_name_the_problem() {
+        assert_eq!(parse_size("112x75"), Ok((112, 75)));
+        assert_eq!(parse_size("448X300"), Ok((448, 300)));
+        assert!(parse_size("16x16").unwrap_err().contains("too small"));
+        assert!(parse_size("112,75").unwrap_err().contains("WIDTHxHEIGHT"));
+    }
+}
