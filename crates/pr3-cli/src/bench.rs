@@ -7,7 +7,7 @@ use clap::Args;
 use pr3_net::infer::estimate_input_frame;
 use pr3_net::Pr3Net;
 use pr3_synth::{Dataset, SampleStream, Synthesizer};
-use pr3_train::{Ablation, Preset, TrainConfig};
+use pr3_train::{Ablation, TrainConfig};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
@@ -31,11 +31,7 @@ pub struct BenchArgs {
 }
 
 pub fn run(args: BenchArgs) -> Result<()> {
-    let preset = match args.preset {
-        PresetArg::Quick => Preset::Quick,
-        PresetArg::Paper => Preset::Paper,
-    };
-    let cfg = TrainConfig::preset(preset, Ablation::default(), 0);
+    let cfg = TrainConfig::preset(args.preset.into(), Ablation::default(), 0);
     let dataset = Dataset::load(&args.dataset).context("cannot load the data set")?;
     let synth = Arc::new(Synthesizer::new(&dataset, cfg.synthesis.clone(), 0));
     for workers in [1usize, 2] {

@@ -3,10 +3,10 @@
 use crate::{DeviceArg, HeadArg, PresetArg, SynthesisArg};
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use pr3_net::{Estimator, PoseHead};
+use pr3_net::Estimator;
 use pr3_synth::dataset::read_image;
 use pr3_synth::{Dataset, SynthConfig, Synthesizer};
-use pr3_train::{evaluate_test_split, Ablation, Preset, TrainConfig};
+use pr3_train::{evaluate_test_split, Ablation, TrainConfig};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -68,21 +68,14 @@ pub fn device(arg: DeviceArg) -> Result<tch::Device> {
 
 pub fn train(args: TrainArgs) -> Result<()> {
     let device = device(args.device)?;
-    let preset = match args.preset {
-        PresetArg::Quick => Preset::Quick,
-        PresetArg::Paper => Preset::Paper,
-    };
     let ablation =
         Ablation { no_coord_maps: args.no_coord_maps, no_aux: args.no_aux, no_awl: args.no_awl, no_ssf: args.no_ssf };
-    let mut cfg = TrainConfig::preset(preset, ablation, args.seed);
+    let mut cfg = TrainConfig::preset(args.preset.into(), ablation, args.seed);
     if let Some(head) = args.head {
         if matches!(head, HeadArg::Heatmap) && args.no_aux {
             bail!("--head heatmap needs the auxiliary branch: drop --no-aux");
         }
-        cfg.net.head = match head {
-            HeadArg::Regression => PoseHead::Regression,
-            HeadArg::Heatmap => PoseHead::Heatmap,
-        };
+        cfg.net.head = head.into();
     }
     if let Some((w, h)) = args.input {
         let augment = cfg.synthesis.augment.clone();
@@ -138,8 +131,7 @@ fn synthesis_for(s: SynthesisArg, cfg: &TrainConfig) -> SynthConfig {
 
 pub fn eval(model: &Path, dataset: &Path, json: bool, details: Option<&Path>, device_arg: DeviceArg) -> Result<()> {
     let estimator = Estimator::load(model, device(device_arg)?).context("cannot load the model")?;
-    let symmetry = estimator.checkpoint().net.symmetry_order;
-    let report = evaluate_test_split(&estimator, dataset, symmetry).context("evaluation failed")?;
+    let report = evaluate_test_split(&estimator, dataset).context("evaluation failed")?;
     let m = report.metrics;
     if let Some(path) = details {
         let mut w = csv::Writer::from_path(path).with_context(|| format!("cannot write {}", path.display()))?;
@@ -211,11 +203,7 @@ pub fn synth(
     synthesis: Option<SynthesisArg>,
     seed: u64,
 ) -> Result<()> {
-    let preset = match preset {
-        PresetArg::Quick => Preset::Quick,
-        PresetArg::Paper => Preset::Paper,
-    };
-    let cfg = TrainConfig::preset(preset, Ablation::default(), seed);
+    let cfg = TrainConfig::preset(preset.into(), Ablation::default(), seed);
     let synth_cfg = synthesis.map(|s| synthesis_for(s, &cfg)).unwrap_or_else(|| cfg.synthesis.clone());
     let dataset = Dataset::load(dataset).context("cannot load the data set")?;
     let synth = Synthesizer::new(&dataset, synth_cfg, seed);

@@ -32,6 +32,15 @@ pub enum PresetArg {
     Paper,
 }
 
+impl From<PresetArg> for pr3_train::Preset {
+    fn from(arg: PresetArg) -> Self {
+        match arg {
+            PresetArg::Quick => Self::Quick,
+            PresetArg::Paper => Self::Paper,
+        }
+    }
+}
+
 /// Where the pose comes from at inference.
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum HeadArg {
@@ -39,6 +48,15 @@ pub enum HeadArg {
     Regression,
     /// Reference-point and keypoint heatmaps of the auxiliary branch.
     Heatmap,
+}
+
+impl From<HeadArg> for pr3_net::PoseHead {
+    fn from(arg: HeadArg) -> Self {
+        match arg {
+            HeadArg::Regression => Self::Regression,
+            HeadArg::Heatmap => Self::Heatmap,
+        }
+    }
 }
 
 /// Which nuisances the synthesis adds.

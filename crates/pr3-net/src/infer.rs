@@ -25,11 +25,6 @@ impl Estimator {
         Ok(Self { checkpoint, _vs: vs, net, device })
     }
 
-    /// Wraps an in-memory network (for evaluation during training).
-    pub fn from_parts(checkpoint: Checkpoint, vs: nn::VarStore, net: Pr3Net, device: Device) -> Self {
-        Self { checkpoint, _vs: vs, net, device }
-    }
-
     /// The checkpoint description.
     pub fn checkpoint(&self) -> &Checkpoint {
         &self.checkpoint

@@ -102,11 +102,6 @@ impl Synthesizer {
         Self { config, seed, image, mask, heatmaps, points, pose, background, object_radius }
     }
 
-    /// The configuration.
-    pub fn config(&self) -> &SynthConfig {
-        &self.config
-    }
-
     /// Number of heatmap channels (reference point + keypoints).
     pub fn heatmap_count(&self) -> usize {
         self.heatmaps.len()
@@ -120,11 +115,6 @@ impl Synthesizer {
     /// The reference point and keypoints of the annotated view, input pixels.
     pub fn annotated_points(&self) -> &[(f64, f64)] {
         &self.points
-    }
-
-    /// The object radius in input pixels.
-    pub fn object_radius(&self) -> f64 {
-        self.object_radius
     }
 
     /// Makes sample `index`; the same (seed, index) always gives the same sample.

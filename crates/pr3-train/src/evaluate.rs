@@ -22,11 +22,9 @@ pub struct EvalReport {
 }
 
 /// Evaluates `estimator` on `dataset_root/test` (labels.csv), one image at a time.
-pub fn evaluate_test_split(
-    estimator: &Estimator,
-    dataset_root: &Path,
-    symmetry: u32,
-) -> Result<EvalReport, TrainError> {
+/// Angle errors use the symmetry order the model was trained for.
+pub fn evaluate_test_split(estimator: &Estimator, dataset_root: &Path) -> Result<EvalReport, TrainError> {
+    let symmetry = estimator.checkpoint().net.symmetry_order;
     let items = Dataset::test_split(dataset_root)?;
     let images = items.iter().map(|item| read_image(&item.path)).collect::<Result<Vec<_>, _>>()?;
     // One warm-up run: the first call pays for libtorch's lazy initialisation.

@@ -49,7 +49,7 @@ fn short_training_beats_an_untrained_model() {
 
     let score = |model: &std::path::Path| {
         let estimator = Estimator::load(model, Device::Cpu).unwrap();
-        evaluate_test_split(&estimator, &data, 1).unwrap().metrics
+        evaluate_test_split(&estimator, &data).unwrap().metrics
     };
     let before = score(&untrained_dir);
     let after = score(&trained_dir);
