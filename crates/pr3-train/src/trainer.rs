@@ -100,7 +100,10 @@ pub(crate) fn supervised_loss(net: &Pr3Net, awl: &AdaptiveWeights, batch: &Batch
 pub fn train(dataset: &Dataset, cfg: &TrainConfig, device: Device, out: &Path) -> Result<TrainReport, TrainError> {
     let started = Instant::now();
     if cfg.batch_size == 0 || cfg.train_samples < cfg.batch_size as u64 {
-        return Err(TrainError::Invalid("batch size must be between 1 and the samples per epoch".into()));
+        return Err(TrainError::Invalid(format!(
+            "{} synthetic samples per epoch cannot fill one batch of {} (raise --samples)",
+            cfg.train_samples, cfg.batch_size
+        )));
     }
     let synth = Arc::new(Synthesizer::new(dataset, cfg.synthesis.clone(), cfg.seed));
     let net_cfg = net_config_for(cfg, &synth, dataset.meta.symmetry_order)?;
