@@ -12,7 +12,7 @@
 # appended to bench/out/runs.jsonl.
 set -euo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
-pr3="$repo/target/debug/pr3"
+pr3="${CARGO_TARGET_DIR:-$repo/target}/debug/pr3"
 scorer="$repo/../shared/tools/eval_poses.py"
 [ $# -gt 0 ] || set -- "$repo/../shared/datasets/duck" "$repo/../shared/datasets/mug"
 mkdir -p "$repo/bench/out"
