@@ -35,6 +35,9 @@ pub struct TrainArgs {
     /// Ablation: no semi-supervised fine-tuning.
     #[arg(long)]
     no_ssf: bool,
+    /// Ablation: the network's pose alone, no template alignment at inference.
+    #[arg(long)]
+    no_align: bool,
     /// Override the preset's pose head.
     #[arg(long, value_enum)]
     head: Option<HeadArg>,
@@ -68,8 +71,13 @@ pub fn device(arg: DeviceArg) -> Result<tch::Device> {
 
 pub fn train(args: TrainArgs) -> Result<()> {
     let device = device(args.device)?;
-    let ablation =
-        Ablation { no_coord_maps: args.no_coord_maps, no_aux: args.no_aux, no_awl: args.no_awl, no_ssf: args.no_ssf };
+    let ablation = Ablation {
+        no_coord_maps: args.no_coord_maps,
+        no_aux: args.no_aux,
+        no_awl: args.no_awl,
+        no_ssf: args.no_ssf,
+        no_align: args.no_align,
+    };
     let mut cfg = TrainConfig::preset(args.preset.into(), ablation, args.seed);
     if let Some(head) = args.head {
         if matches!(head, HeadArg::Heatmap) && args.no_aux {
@@ -129,14 +137,40 @@ fn synthesis_for(s: SynthesisArg, cfg: &TrainConfig) -> SynthConfig {
     }
 }
 
-pub fn eval(model: &Path, dataset: &Path, json: bool, details: Option<&Path>, device_arg: DeviceArg) -> Result<()> {
+/// Loads a model folder, with its template alignment unless `no_align`.
+fn load_estimator(model: &Path, device_arg: DeviceArg, no_align: bool) -> Result<Estimator> {
     let estimator = Estimator::load(model, device(device_arg)?).context("cannot load the model")?;
+    Ok(if no_align { estimator.without_alignment() } else { estimator })
+}
+
+pub fn eval(
+    model: &Path,
+    dataset: &Path,
+    json: bool,
+    details: Option<&Path>,
+    device_arg: DeviceArg,
+    no_align: bool,
+) -> Result<()> {
+    let estimator = load_estimator(model, device_arg, no_align)?;
     let report = evaluate_test_split(&estimator, dataset).context("evaluation failed")?;
     let m = report.metrics;
     if let Some(path) = details {
         let mut w = csv::Writer::from_path(path).with_context(|| format!("cannot write {}", path.display()))?;
-        w.write_record(["file", "u", "v", "theta_deg", "pos_err_px448", "ang_err_deg", "success"])?;
-        for (item, p, e) in &report.items {
+        w.write_record([
+            "file",
+            "u",
+            "v",
+            "theta_deg",
+            "pos_err_px448",
+            "ang_err_deg",
+            "success",
+            "net_u",
+            "net_v",
+            "net_theta_deg",
+            "align_score",
+        ])?;
+        for (item, est, e) in &report.items {
+            let (p, n) = (est.pose, est.network);
             w.write_record([
                 item.file.clone(),
                 format!("{:.4}", p.u),
@@ -145,6 +179,10 @@ pub fn eval(model: &Path, dataset: &Path, json: bool, details: Option<&Path>, de
                 format!("{:.3}", e.position_px),
                 format!("{:.3}", e.angle_deg),
                 (e.success() as u8).to_string(),
+                format!("{:.4}", n.u),
+                format!("{:.4}", n.v),
+                format!("{:.4}", n.theta_deg),
+                est.align_score.map(|s| format!("{s:.4}")).unwrap_or_default(),
             ])?;
         }
         w.flush()?;
@@ -167,13 +205,14 @@ pub fn predict(
     out: Option<&Path>,
     maps_dir: Option<&Path>,
     device_arg: DeviceArg,
+    no_align: bool,
 ) -> Result<()> {
-    let estimator = Estimator::load(model, device(device_arg)?).context("cannot load the model")?;
+    let estimator = load_estimator(model, device_arg, no_align)?;
     // Read everything first: a bad file fails the command before anything is written.
     let decoded = images.iter().map(|p| read_image(p)).collect::<Result<Vec<_>, _>>()?;
     let mut text = String::from("file,u,v,theta_deg\n");
     for (path, image) in images.iter().zip(&decoded) {
-        let pose = estimator.estimate(std::slice::from_ref(image))[0];
+        let pose = estimator.estimate_one(image).pose;
         let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         if name.contains([',', '"', '\n']) {
             bail!("{}: file name contains a character that CSV would have to quote", path.display());

@@ -88,6 +88,9 @@ enum Command {
         details: Option<PathBuf>,
         #[arg(long, value_enum, default_value = "cpu")]
         device: DeviceArg,
+        /// The network's pose alone: skip the model's template alignment.
+        #[arg(long)]
+        no_align: bool,
     },
     /// Predict poses of images; CSV `file,u,v,theta_deg` in each image's native pixels.
     Predict {
@@ -104,6 +107,9 @@ enum Command {
         maps: Option<PathBuf>,
         #[arg(long, value_enum, default_value = "cpu")]
         device: DeviceArg,
+        /// The network's pose alone: skip the model's template alignment.
+        #[arg(long)]
+        no_align: bool,
     },
     /// Write N synthetic samples with labels, masks and overlay pictures.
     Synth {
@@ -128,11 +134,11 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Train(args) => commands::train(args),
-        Command::Eval { model, dataset, json, details, device } => {
-            commands::eval(&model, &dataset, json, details.as_deref(), device)
+        Command::Eval { model, dataset, json, details, device, no_align } => {
+            commands::eval(&model, &dataset, json, details.as_deref(), device, no_align)
         }
-        Command::Predict { model, images, out, maps, device } => {
-            commands::predict(&model, &images, out.as_deref(), maps.as_deref(), device)
+        Command::Predict { model, images, out, maps, device, no_align } => {
+            commands::predict(&model, &images, out.as_deref(), maps.as_deref(), device, no_align)
         }
         Command::Synth { dataset, out, n, preset, synthesis, seed } => {
             commands::synth(&dataset, &out, n, preset, synthesis, seed)

@@ -1,10 +1,11 @@
-//! Model folders: `model.safetensors` (weights) plus `config.json` (the
-//! [`NetConfig`] it was built from). Loading checks every tensor's name and
-//! shape against the architecture the config describes before copying anything,
-//! so a file made for another architecture or input size is refused with a message
+//! Model folders: `model.safetensors` (weights), `config.json` (the [`NetConfig`]
+//! it was built from) and `template/` (the annotated view that inference aligns).
+//! Loading checks every tensor's name and shape against the architecture the config
+//! describes before copying anything, so a file made for another architecture or input size is refused with a message
 //! that names the first difference.
 
 use crate::{NetConfig, NetError, Pr3Net};
+use pr3_align::AlignConfig;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use tch::{nn, Device};
@@ -12,6 +13,10 @@ use tch::{nn, Device};
 /// File names inside a model folder.
 pub const WEIGHTS_FILE: &str = "model.safetensors";
 pub const CONFIG_FILE: &str = "config.json";
+/// Sub-folder with a copy of the data set's `annotated/` view (image, mask,
+/// label), the template that inference aligns at the network's estimate.
+pub const TEMPLATE_DIR: &str = "template";
+pub const TEMPLATE_FILES: [&str; 3] = ["image.png", "mask.png", "label.json"];
 const FORMAT: &str = "pr3net/1";
 
 /// The content of `config.json`.
@@ -24,12 +29,20 @@ pub struct Checkpoint {
     pub dataset: String,
     /// Native image size (width, height) of that data set's images.
     pub native_size: (u32, u32),
+    /// How inference aligns the template at the network's estimate; `null` for the
+    /// network's pose alone. Configs written before this field existed align.
+    #[serde(default = "default_align")]
+    pub align: Option<AlignConfig>,
+}
+
+fn default_align() -> Option<AlignConfig> {
+    Some(AlignConfig::default())
 }
 
 impl Checkpoint {
     /// A checkpoint description for `net`.
     pub fn new(net: NetConfig, dataset: String, native_size: (u32, u32)) -> Self {
-        Self { format: FORMAT.into(), net, dataset, native_size }
+        Self { format: FORMAT.into(), net, dataset, native_size, align: default_align() }
     }
 }
 

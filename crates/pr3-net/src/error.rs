@@ -17,6 +17,9 @@ pub enum NetError {
     /// libtorch reported an error.
     #[error("libtorch: {0}")]
     Torch(#[from] tch::TchError),
+    /// The model's template (its copy of the annotated view) is missing or bad.
+    #[error("model template: {0}")]
+    Template(#[from] pr3_align::AlignError),
     #[error("{}: {source}", path.display())]
     Io { path: PathBuf, source: std::io::Error },
 }

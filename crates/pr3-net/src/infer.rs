@@ -1,10 +1,13 @@
-//! Inference: a loaded model that turns images into native-pixel poses.
+//! Inference: a loaded model that turns images into native-pixel poses: the
+//! network's estimate, then (unless the model says otherwise) the template aligned
+//! there at native resolution.
 
-use crate::checkpoint::{load_checkpoint, Checkpoint};
+use crate::checkpoint::{load_checkpoint, Checkpoint, TEMPLATE_DIR};
 use crate::decode::decode_maps;
 use crate::preprocess::{frame_for, frames_to_tensor};
 use crate::{NetError, PoseHead, Pr3Net};
 use image::DynamicImage;
+use pr3_align::{align, AlignConfig, Template};
 use pr3_types::ImagePose;
 use std::path::Path;
 use tch::{nn, Device};
@@ -16,13 +19,52 @@ pub struct Estimator {
     _vs: nn::VarStore,
     net: Pr3Net,
     device: Device,
+    aligner: Option<(Template, AlignConfig)>,
+}
+
+/// One image's result.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Estimate {
+    /// The final pose, native pixels.
+    pub pose: ImagePose,
+    /// The network's own pose, native pixels.
+    pub network: ImagePose,
+    /// The template's ZNCC score at `pose` in [-1, 1], when alignment ran.
+    pub align_score: Option<f64>,
 }
 
 impl Estimator {
     /// Loads a model folder.
     pub fn load(dir: &Path, device: Device) -> Result<Self, NetError> {
         let (checkpoint, vs, net) = load_checkpoint(dir, device)?;
-        Ok(Self { checkpoint, _vs: vs, net, device })
+        let aligner = match checkpoint.align {
+            Some(cfg) => Some((Template::load(&dir.join(TEMPLATE_DIR), checkpoint.net.symmetry_order)?, cfg)),
+            None => None,
+        };
+        Ok(Self { checkpoint, _vs: vs, net, device, aligner })
+    }
+
+    /// Turns template alignment off: the network's pose alone (for ablations).
+    pub fn without_alignment(mut self) -> Self {
+        self.aligner = None;
+        self
+    }
+
+    /// Whether template alignment runs after the network.
+    pub fn aligns(&self) -> bool {
+        self.aligner.is_some()
+    }
+
+    /// Estimates the pose in one image, with the network's own estimate beside it.
+    pub fn estimate_one(&self, image: &DynamicImage) -> Estimate {
+        let network = self.network_poses(std::slice::from_ref(image))[0];
+        match &self.aligner {
+            None => Estimate { pose: network, network, align_score: None },
+            Some((template, cfg)) => {
+                let found = align(template, &image.to_rgb8(), &network, cfg);
+                Estimate { pose: found.pose, network, align_score: Some(found.score) }
+            }
+        }
     }
 
     /// The checkpoint description.
@@ -32,6 +74,14 @@ impl Estimator {
 
     /// Estimates the pose in each image, in that image's native pixels.
     pub fn estimate(&self, images: &[DynamicImage]) -> Vec<ImagePose> {
+        if self.aligner.is_none() {
+            return self.network_poses(images);
+        }
+        images.iter().map(|image| self.estimate_one(image).pose).collect()
+    }
+
+    /// The network's poses, batched, in each image's native pixels.
+    fn network_poses(&self, images: &[DynamicImage]) -> Vec<ImagePose> {
         let frames: Vec<_> = images.iter().map(|img| frame_for(&self.checkpoint.net, img)).collect();
         let refs: Vec<_> = frames.iter().collect();
         let input = frames_to_tensor(&refs, self.device);

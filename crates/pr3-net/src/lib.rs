@@ -14,5 +14,5 @@ pub mod preprocess;
 pub use checkpoint::{load_checkpoint, save_checkpoint, Checkpoint};
 pub use config::{NetConfig, PoseHead};
 pub use error::NetError;
-pub use infer::Estimator;
+pub use infer::{Estimate, Estimator};
 pub use model::{NetOutput, Pr3Net};

@@ -1,5 +1,6 @@
 //! Training configuration and its presets.
 
+use pr3_align::AlignConfig;
 use pr3_net::{NetConfig, PoseHead};
 use pr3_synth::SynthConfig;
 use serde::{Deserialize, Serialize};
@@ -22,6 +23,8 @@ pub struct Ablation {
     pub no_aux: bool,
     pub no_awl: bool,
     pub no_ssf: bool,
+    /// No template alignment after the network at inference.
+    pub no_align: bool,
 }
 
 /// Everything one training run needs.
@@ -59,6 +62,8 @@ pub struct TrainConfig {
     /// loss is ~1e2 px; the learned σ of eq. 5 closes that gap only after many
     /// thousand steps, more than a CPU budget has.
     pub heatmap_loss_scale: f64,
+    /// Template alignment at inference (`None`: the network's pose alone).
+    pub align: Option<AlignConfig>,
     pub seed: u64,
     /// Synthesis worker threads.
     pub workers: usize,
@@ -83,6 +88,9 @@ impl TrainConfig {
         }
         if ablation.no_ssf {
             cfg.ssf = false;
+        }
+        if ablation.no_align {
+            cfg.align = None;
         }
         cfg
     }
@@ -114,7 +122,7 @@ impl TrainConfig {
     }
 
     fn quick(seed: u64) -> Self {
-        let (w, h) = (224, 150);
+        let (w, h) = (112, 75);
         Self {
             preset: Preset::Quick,
             net: Self::net(
@@ -142,6 +150,7 @@ impl TrainConfig {
             ssf: true,
             heatmap_positive_weight: 10.0,
             heatmap_loss_scale: 1000.0,
+            align: Some(AlignConfig::default()),
             seed,
             workers: 1,
         }
@@ -176,6 +185,8 @@ impl TrainConfig {
             ssf: true,
             heatmap_positive_weight: 0.0,
             heatmap_loss_scale: 1.0,
+            // The paper has no alignment step.
+            align: None,
             seed,
             workers: 2,
         }

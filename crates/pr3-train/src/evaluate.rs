@@ -2,10 +2,10 @@
 //! inference speed at batch 1.
 
 use crate::TrainError;
-use pr3_net::Estimator;
+use pr3_net::{Estimate, Estimator};
 use pr3_synth::dataset::read_image;
 use pr3_synth::{Dataset, TestItem};
-use pr3_types::{ImagePose, PoseErrors, PoseMetrics};
+use pr3_types::{PoseErrors, PoseMetrics};
 use serde::Serialize;
 use std::path::Path;
 use std::time::Instant;
@@ -14,11 +14,12 @@ use std::time::Instant;
 #[derive(Clone, Debug, Serialize)]
 pub struct EvalReport {
     pub metrics: PoseMetrics,
-    /// Images per second at batch 1: preprocessing and network, not file decoding.
+    /// Images per second at batch 1: preprocessing, network and template alignment,
+    /// not file decoding.
     pub fps: f64,
-    /// Per image: file, prediction, errors.
+    /// Per image: file, estimate, errors of the final pose.
     #[serde(skip)]
-    pub items: Vec<(TestItem, ImagePose, PoseErrors)>,
+    pub items: Vec<(TestItem, Estimate, PoseErrors)>,
 }
 
 /// Evaluates `estimator` on `dataset_root/test` (labels.csv), one image at a time.
@@ -28,16 +29,13 @@ pub fn evaluate_test_split(estimator: &Estimator, dataset_root: &Path) -> Result
     let items = Dataset::test_split(dataset_root)?;
     let images = items.iter().map(|item| read_image(&item.path)).collect::<Result<Vec<_>, _>>()?;
     // One warm-up run: the first call pays for libtorch's lazy initialisation.
-    let _ = estimator.estimate(std::slice::from_ref(&images[0]));
+    let _ = estimator.estimate_one(&images[0]);
     let started = Instant::now();
-    let mut predictions = Vec::with_capacity(images.len());
-    for image in &images {
-        predictions.push(estimator.estimate(std::slice::from_ref(image))[0]);
-    }
+    let predictions: Vec<Estimate> = images.iter().map(|image| estimator.estimate_one(image)).collect();
     let elapsed = started.elapsed().as_secs_f64();
     let mut out = Vec::with_capacity(items.len());
     for ((item, pred), image) in items.into_iter().zip(predictions).zip(&images) {
-        let errors = PoseErrors::measure(&pred, &item.pose, (image.width(), image.height()), symmetry);
+        let errors = PoseErrors::measure(&pred.pose, &item.pose, (image.width(), image.height()), symmetry);
         out.push((item, pred, errors));
     }
     let errors: Vec<_> = out.iter().map(|(_, _, e)| *e).collect();

@@ -7,7 +7,7 @@ use crate::finetune::{finetune, load_unlabeled};
 use crate::progress::EpochProgress;
 use crate::schedule::learning_rate;
 use crate::TrainError;
-use pr3_net::checkpoint::{save_checkpoint, Checkpoint};
+use pr3_net::checkpoint::{save_checkpoint, Checkpoint, TEMPLATE_DIR, TEMPLATE_FILES};
 use pr3_net::decode::keypoint_geometry;
 use pr3_net::infer::estimate_input_frame;
 use pr3_net::loss::{map_loss, pose_loss, AdaptiveWeights};
@@ -182,8 +182,9 @@ pub fn train(dataset: &Dataset, cfg: &TrainConfig, device: Device, out: &Path) -
         awl_sigmas: awl.sigmas(),
         config: cfg.clone(),
     };
-    let checkpoint = Checkpoint::new(net_cfg, dataset.meta.name.clone(), dataset.native_size());
-    write_model_dir(out, &checkpoint, &vs, &report)?;
+    let checkpoint =
+        Checkpoint { align: cfg.align, ..Checkpoint::new(net_cfg, dataset.meta.name.clone(), dataset.native_size()) };
+    write_model_dir(out, &checkpoint, &vs, &report, &dataset.root.join("annotated"))?;
     Ok(report)
 }
 
@@ -209,6 +210,7 @@ fn write_model_dir(
     checkpoint: &Checkpoint,
     vs: &nn::VarStore,
     report: &TrainReport,
+    annotated: &Path,
 ) -> Result<(), TrainError> {
     let io = |path: &Path| {
         let path = path.to_path_buf();
@@ -224,6 +226,13 @@ fn write_model_dir(
         save_checkpoint(&staging, checkpoint, vs)?;
         let metrics = serde_json::to_string_pretty(report).expect("report serialises");
         std::fs::write(staging.join("metrics.json"), metrics).map_err(io(&staging))?;
+        // The annotated view travels with the weights: inference aligns it at the
+        // network's estimate, and the model folder must not depend on the data set.
+        let template = staging.join(TEMPLATE_DIR);
+        std::fs::create_dir_all(&template).map_err(io(&template))?;
+        for file in TEMPLATE_FILES {
+            std::fs::copy(annotated.join(file), template.join(file)).map_err(io(&annotated.join(file)))?;
+        }
         Ok::<_, TrainError>(())
     })();
     if let Err(e) = written {

@@ -1,0 +1,22 @@
+//! Template alignment: the annotated view of the object, aligned to a camera image
+//! by zero-mean normalised cross-correlation (ZNCC) over a coarse-to-fine image
+//! pyramid.
+//!
+//! PR3Net gives a pose to within some pixels and, when its angle has not been
+//! learnt well, an unreliable θ. [`align`] searches a window around the network's
+//! position at the coarsest pyramid level over all angles (or a band around the
+//! network's angle), keeps the best few distinct candidates, refines them level by
+//! level and finishes with a sub-pixel, sub-degree parabola fit at the finest level.
+//! Per-channel ZNCC makes the score indifferent to gain and offset of each colour
+//! channel, which is what light and colour-temperature changes mostly are.
+
+mod error;
+mod pyramid;
+mod score;
+mod search;
+mod template;
+
+pub use error::AlignError;
+pub use pyramid::{Plane, Pyramid};
+pub use search::{align, AlignConfig, Alignment, AngleSearch};
+pub use template::{Template, TemplateLevel};

@@ -1,0 +1,131 @@
+//! Image pyramids by 2×2 box averaging.
+//!
+//! Level k is the image at scale 1/2^k. Pixel j of level k+1 covers pixels 2j and
+//! 2j+1 of level k, so with the corner-origin convention of the labels a point at
+//! native coordinate x sits at x / 2^k on level k, exactly.
+
+use image::RgbImage;
+
+/// One pyramid level: row-major RGBA pixels as f32 in [0, 1]. The fourth channel
+/// carries a template's mask coverage and is 0 for camera images.
+#[derive(Clone, Debug)]
+pub struct Plane {
+    pub width: usize,
+    pub height: usize,
+    pub data: Vec<[f32; 4]>,
+}
+
+impl Plane {
+    /// Converts an RGB image, with `alpha` (if given, the same size) as fourth channel.
+    pub fn from_rgb(image: &RgbImage, alpha: Option<&image::GrayImage>) -> Self {
+        let (w, h) = (image.width() as usize, image.height() as usize);
+        let data = image
+            .pixels()
+            .enumerate()
+            .map(|(i, p)| {
+                let a = alpha.map_or(0.0, |m| m.as_raw()[i] as f32 / 255.0);
+                [p.0[0] as f32 / 255.0, p.0[1] as f32 / 255.0, p.0[2] as f32 / 255.0, a]
+            })
+            .collect();
+        Self { width: w, height: h, data }
+    }
+
+    /// The pixel at (x, y), with coordinates clamped into the plane: samples that
+    /// fall outside repeat the border instead of failing.
+    #[inline]
+    pub fn clamped(&self, x: isize, y: isize) -> &[f32; 4] {
+        let x = x.clamp(0, self.width as isize - 1) as usize;
+        let y = y.clamp(0, self.height as isize - 1) as usize;
+        &self.data[y * self.width + x]
+    }
+
+    /// Bilinear sample at continuous coordinates with pixel centres at
+    /// integer + 0.5, clamped at the border.
+    #[inline]
+    pub fn bilinear(&self, x: f32, y: f32) -> [f32; 4] {
+        let (fx, fy) = (x - 0.5, y - 0.5);
+        let (x0, y0) = (fx.floor(), fy.floor());
+        let (ax, ay) = (fx - x0, fy - y0);
+        let (x0, y0) = (x0 as isize, y0 as isize);
+        let p00 = self.clamped(x0, y0);
+        let p10 = self.clamped(x0 + 1, y0);
+        let p01 = self.clamped(x0, y0 + 1);
+        let p11 = self.clamped(x0 + 1, y0 + 1);
+        let mut out = [0.0; 4];
+        for c in 0..4 {
+            let top = p00[c] + (p10[c] - p00[c]) * ax;
+            let bottom = p01[c] + (p11[c] - p01[c]) * ax;
+            out[c] = top + (bottom - top) * ay;
+        }
+        out
+    }
+
+    /// The next coarser level: 2×2 box average (an odd last row or column is dropped).
+    pub fn half(&self) -> Self {
+        let (w, h) = (self.width / 2, self.height / 2);
+        let mut data = Vec::with_capacity(w * h);
+        for y in 0..h {
+            let r0 = &self.data[2 * y * self.width..];
+            let r1 = &self.data[(2 * y + 1) * self.width..];
+            for x in 0..w {
+                let mut p = [0.0; 4];
+                for c in 0..4 {
+                    p[c] = 0.25 * (r0[2 * x][c] + r0[2 * x + 1][c] + r1[2 * x][c] + r1[2 * x + 1][c]);
+                }
+                data.push(p);
+            }
+        }
+        Self { width: w, height: h, data }
+    }
+}
+
+/// Levels 0 (native) to `levels - 1`.
+#[derive(Clone, Debug)]
+pub struct Pyramid {
+    pub levels: Vec<Plane>,
+}
+
+impl Pyramid {
+    /// Builds `levels` levels (at least one) from a native plane.
+    pub fn new(native: Plane, levels: usize) -> Self {
+        let mut out = vec![native];
+        while out.len() < levels.max(1) {
+            let next = out.last().expect("at least the native level").half();
+            out.push(next);
+        }
+        Self { levels: out }
+    }
+
+    /// Level `k` (scale 1/2^k).
+    pub fn level(&self, k: usize) -> &Plane {
+        &self.levels[k]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn half_averages_blocks_and_keeps_corner_origin() {
+        let mut img = RgbImage::new(4, 2);
+        img.put_pixel(0, 0, image::Rgb([255, 0, 0]));
+        img.put_pixel(3, 1, image::Rgb([0, 255, 0]));
+        let half = Plane::from_rgb(&img, None).half();
+        assert_eq!((half.width, half.height), (2, 1));
+        assert!((half.data[0][0] - 0.25).abs() < 1e-6 && half.data[0][1] == 0.0);
+        assert!((half.data[1][1] - 0.25).abs() < 1e-6 && half.data[1][0] == 0.0);
+    }
+
+    #[test]
+    fn bilinear_hits_pixel_centres_and_interpolates_between() {
+        let mut img = RgbImage::new(2, 1);
+        img.put_pixel(1, 0, image::Rgb([255, 255, 255]));
+        let plane = Plane::from_rgb(&img, None);
+        assert_eq!(plane.bilinear(0.5, 0.5)[0], 0.0);
+        assert_eq!(plane.bilinear(1.5, 0.5)[0], 1.0);
+        assert!((plane.bilinear(1.0, 0.5)[0] - 0.5).abs() < 1e-6);
+        // Outside: the border repeats.
+        assert_eq!(plane.bilinear(9.0, -3.0)[0], 1.0);
+    }
+}

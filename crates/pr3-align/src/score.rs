@@ -1,0 +1,90 @@
+//! Per-channel ZNCC between a template level and an image plane.
+//!
+//! With template values t (zero mean, unit norm) and image samples x over n
+//! points, ZNCC = Σ t·x / sqrt(Σ x² − (Σ x)²/n): the image mean drops out of the
+//! numerator because Σ t = 0. The score is the mean over the template's channels
+//! with contrast, in [-1, 1].
+
+use crate::pyramid::Plane;
+use crate::template::TemplateLevel;
+
+#[derive(Default)]
+struct Sums {
+    x: [f32; 3],
+    xx: [f32; 3],
+    tx: [f32; 3],
+}
+
+impl Sums {
+    #[inline]
+    fn add(&mut self, t: &[f32; 3], x: &[f32; 4]) {
+        for c in 0..3 {
+            self.x[c] += x[c];
+            self.xx[c] += x[c] * x[c];
+            self.tx[c] += t[c] * x[c];
+        }
+    }
+
+    fn zncc(&self, n: usize, weights: &[f32; 3]) -> f32 {
+        let n = n as f32;
+        let (mut total, mut weight) = (0.0, 0.0);
+        for c in 0..3 {
+            if weights[c] == 0.0 {
+                continue;
+            }
+            let var = self.xx[c] - self.x[c] * self.x[c] / n;
+            // A flat image patch correlates with nothing.
+            let ncc = if var > 1e-8 { self.tx[c] / var.sqrt() } else { 0.0 };
+            total += weights[c] * ncc;
+            weight += weights[c];
+        }
+        total / weight
+    }
+}
+
+/// The level's point offsets rotated by `delta_deg` (counter-clockwise on screen)
+/// and rounded to whole pixels, for lattice positions.
+pub(crate) fn rotated_offsets(level: &TemplateLevel, delta_deg: f64) -> Vec<(isize, isize)> {
+    let (s, c) = delta_deg.to_radians().sin_cos();
+    let (s, c) = (s as f32, c as f32);
+    level
+        .points
+        .iter()
+        .map(|p| {
+            // A lattice position sits at a pixel centre, so the sample lies in
+            // pixel x + round(offset).
+            let ox = c * p.dx + s * p.dy;
+            let oy = -s * p.dx + c * p.dy;
+            ((ox + 0.5).floor() as isize, (oy + 0.5).floor() as isize)
+        })
+        .collect()
+}
+
+/// ZNCC with the reference point at the centre of pixel (x, y), nearest sampling.
+pub(crate) fn score_lattice(
+    level: &TemplateLevel,
+    plane: &Plane,
+    offsets: &[(isize, isize)],
+    x: isize,
+    y: isize,
+) -> f32 {
+    let mut sums = Sums::default();
+    for (p, &(ox, oy)) in level.points.iter().zip(offsets) {
+        sums.add(&p.value, plane.clamped(x + ox, y + oy));
+    }
+    sums.zncc(level.points.len(), &level.channel_weights)
+}
+
+/// ZNCC with the reference point at continuous level coordinates (u, v) and the
+/// template turned by `delta_deg`, bilinear sampling.
+pub(crate) fn score_continuous(level: &TemplateLevel, plane: &Plane, u: f64, v: f64, delta_deg: f64) -> f32 {
+    let (s, c) = delta_deg.to_radians().sin_cos();
+    let (s, c, u, v) = (s as f32, c as f32, u as f32, v as f32);
+    let mut sums = Sums::default();
+    for p in &level.points {
+        let x = u + c * p.dx + s * p.dy;
+        let y = v - s * p.dx + c * p.dy;
+        sums.add(&p.value, &plane.bilinear(x, y));
+    }
+    sums.zncc(level.points.len(), &level.channel_weights)
+}

@@ -1,0 +1,206 @@
+//! Coarse-to-fine pose search.
+
+use crate::pyramid::{Plane, Pyramid};
+use crate::score::{rotated_offsets, score_continuous, score_lattice};
+use crate::template::Template;
+use image::RgbImage;
+use pr3_types::{angle_error_deg, ImagePose};
+use serde::{Deserialize, Serialize};
+
+/// Which angles the coarsest level tries.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "mode")]
+pub enum AngleSearch {
+    /// All angles of one symmetry period: the prior's angle is ignored.
+    Full,
+    /// The prior's angle ± `half_range_deg`.
+    Around { half_range_deg: f64 },
+}
+
+/// How [`align`] searches.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AlignConfig {
+    /// Half-width of the square position window around the prior, native pixels.
+    pub search_radius_px: f64,
+    pub angles: AngleSearch,
+    /// Distinct coarse candidates refined further.
+    pub candidates: usize,
+}
+
+impl Default for AlignConfig {
+    fn default() -> Self {
+        Self { search_radius_px: 128.0, angles: AngleSearch::Full, candidates: 5 }
+    }
+}
+
+/// The aligned pose and its ZNCC score in [-1, 1] (1 = the image is the template
+/// up to per-channel gain and offset).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Alignment {
+    pub pose: ImagePose,
+    pub score: f64,
+}
+
+/// A pose in the coordinates of one pyramid level.
+#[derive(Clone, Copy, Debug)]
+struct Candidate {
+    u: f64,
+    v: f64,
+    theta: f64,
+    score: f32,
+}
+
+/// Aligns `template` in `image` near `prior` (native pixels of `image`). An image of
+/// another size than the template's is resized to it first (the same camera at
+/// another resolution setting), and the result is scaled back.
+pub fn align(template: &Template, image: &RgbImage, prior: &ImagePose, cfg: &AlignConfig) -> Alignment {
+    let native = template.native_size;
+    let own = image.dimensions();
+    let resized;
+    let image = if own == native {
+        image
+    } else {
+        resized = image::imageops::resize(image, native.0, native.1, image::imageops::FilterType::Triangle);
+        &resized
+    };
+    let prior = prior.rescaled(own, native);
+    let pyramid = Pyramid::new(Plane::from_rgb(image, None), template.coarsest + 1);
+    let best = search(template, &pyramid, &prior, cfg);
+    let scale = f64::from(1u32 << template.finest);
+    let pose = ImagePose::new(best.u * scale, best.v * scale, best.theta).rescaled(native, own);
+    Alignment { pose, score: f64::from(best.score) }
+}
+
+fn search(template: &Template, pyramid: &Pyramid, prior: &ImagePose, cfg: &AlignConfig) -> Candidate {
+    let mut candidates = coarse(template, pyramid, prior, cfg);
+    for k in (template.finest..template.coarsest).rev() {
+        let previous_step = template.level(k + 1).angle_step_deg;
+        for c in &mut candidates {
+            *c = refine_lattice(template, pyramid.level(k), k, c, previous_step);
+        }
+        candidates.sort_by(|a, b| b.score.total_cmp(&a.score));
+        // Halve the field at each level, but keep a runner-up until the finest one.
+        let keep = (candidates.len().div_ceil(2)).max(2.min(candidates.len()));
+        candidates.truncate(keep);
+    }
+    let k = template.finest;
+    candidates
+        .iter()
+        .map(|c| refine_continuous(template, pyramid.level(k), k, c))
+        .max_by(|a, b| a.score.total_cmp(&b.score))
+        .expect("the coarse search yields at least one candidate")
+}
+
+/// Every lattice position of the window at every angle; the best few distinct poses.
+fn coarse(template: &Template, pyramid: &Pyramid, prior: &ImagePose, cfg: &AlignConfig) -> Vec<Candidate> {
+    let k = template.coarsest;
+    let level = template.level(k);
+    let plane = pyramid.level(k);
+    let scale = 0.5f64.powi(k as i32);
+    let step = level.angle_step_deg;
+    let period = 360.0 / f64::from(template.symmetry_order);
+    let angles: Vec<f64> = match cfg.angles {
+        AngleSearch::Full => {
+            let n = (period / step).ceil() as usize;
+            (0..n).map(|j| j as f64 * period / n as f64).collect()
+        }
+        AngleSearch::Around { half_range_deg } => {
+            let n = (half_range_deg / step).ceil() as i64;
+            (-n..=n).map(|j| prior.theta_deg + j as f64 * step).collect()
+        }
+    };
+    let range = |centre: f64, size: usize| {
+        let r = cfg.search_radius_px * scale;
+        let lo = ((centre - r - 0.5).floor() as isize).clamp(0, size as isize - 1);
+        let hi = ((centre + r - 0.5).ceil() as isize).clamp(0, size as isize - 1);
+        lo..=hi
+    };
+    let (xs, ys) = (range(prior.u * scale, plane.width), range(prior.v * scale, plane.height));
+    let mut all = Vec::new();
+    for &theta in &angles {
+        let offsets = rotated_offsets(level, theta - template.pose.theta_deg);
+        for y in ys.clone() {
+            for x in xs.clone() {
+                let score = score_lattice(level, plane, &offsets, x, y);
+                all.push(Candidate { u: x as f64 + 0.5, v: y as f64 + 0.5, theta, score });
+            }
+        }
+    }
+    all.sort_by(|a, b| b.score.total_cmp(&a.score));
+    // Non-maximum suppression: a kept pose must differ from every kept one by more
+    // than two pixels or two angle steps.
+    let mut kept: Vec<Candidate> = Vec::with_capacity(cfg.candidates);
+    for c in all {
+        let distinct = kept.iter().all(|q| {
+            (c.u - q.u).hypot(c.v - q.v) > 2.0
+                || angle_error_deg(c.theta, q.theta, template.symmetry_order) > 2.0 * step
+        });
+        if distinct {
+            kept.push(c);
+            if kept.len() == cfg.candidates.max(1) {
+                break;
+            }
+        }
+    }
+    kept
+}
+
+/// A candidate of level k+1 refined on level k: lattice positions within two
+/// pixels and angles within the coarser level's step.
+fn refine_lattice(template: &Template, plane: &Plane, k: usize, c: &Candidate, previous_step: f64) -> Candidate {
+    let level = template.level(k);
+    let step = level.angle_step_deg;
+    let n = (previous_step / step).ceil() as i64;
+    let (cx, cy) = ((c.u * 2.0 - 0.5).round() as isize, (c.v * 2.0 - 0.5).round() as isize);
+    let mut best = Candidate { score: f32::MIN, ..*c };
+    for j in -n..=n {
+        let theta = c.theta + j as f64 * step;
+        let offsets = rotated_offsets(level, theta - template.pose.theta_deg);
+        for y in cy - 2..=cy + 2 {
+            for x in cx - 2..=cx + 2 {
+                let score = score_lattice(level, plane, &offsets, x, y);
+                if score > best.score {
+                    best = Candidate { u: x as f64 + 0.5, v: y as f64 + 0.5, theta, score };
+                }
+            }
+        }
+    }
+    best
+}
+
+/// Sub-pixel, sub-step refinement on the finest level: a parabola through three
+/// scores along each of u, v and θ in turn, with the stencil halved each round.
+fn refine_continuous(template: &Template, plane: &Plane, k: usize, c: &Candidate) -> Candidate {
+    let level = template.level(k);
+    let theta0 = template.pose.theta_deg;
+    let score = |u: f64, v: f64, t: f64| score_continuous(level, plane, u, v, t - theta0);
+    let mut p = [c.u, c.v, c.theta];
+    let mut best = score(p[0], p[1], p[2]);
+    let mut h = [0.5, 0.5, 0.5 * level.angle_step_deg];
+    for _round in 0..3 {
+        for axis in 0..3 {
+            let at = |d: f64| {
+                let mut q = p;
+                q[axis] += d;
+                score(q[0], q[1], q[2])
+            };
+            let (minus, plus) = (at(-h[axis]), at(h[axis]));
+            let curvature = minus - 2.0 * best + plus;
+            // Only a peak (negative curvature) has a vertex worth moving to.
+            let delta = if curvature < 0.0 {
+                (0.5 * h[axis] * f64::from(minus - plus) / f64::from(curvature)).clamp(-h[axis], h[axis])
+            } else if plus > minus {
+                h[axis]
+            } else {
+                -h[axis]
+            };
+            let moved = at(delta);
+            if moved > best {
+                p[axis] += delta;
+                best = moved;
+            }
+        }
+        h = h.map(|x| x * 0.5);
+    }
+    Candidate { u: p[0], v: p[1], theta: p[2], score: best }
+}

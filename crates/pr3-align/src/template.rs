@@ -1,0 +1,196 @@
+//! The template: sample points of the annotated view at each pyramid level.
+
+use crate::pyramid::{Plane, Pyramid};
+use crate::AlignError;
+use image::{GrayImage, RgbImage};
+use pr3_types::ImagePose;
+use serde::Deserialize;
+use std::path::Path;
+
+/// The coarsest level shows the object at least this many pixels across: fewer and
+/// the correlation peak is too blunt to separate head from tail.
+const MIN_COARSE_EXTENT_PX: f64 = 12.0;
+const MAX_LEVEL: usize = 5;
+/// Sample points per level at most; more only cost time at the finest levels.
+const MAX_POINTS: usize = 3000;
+/// Coarsest angle step: even a tiny object is searched at 10° or finer.
+const MAX_ANGLE_STEP_DEG: f64 = 10.0;
+
+/// One sample point: offset from the reference point in level pixels, at the
+/// annotated angle, and the zero-mean, unit-norm value per colour channel.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TemplatePoint {
+    pub dx: f32,
+    pub dy: f32,
+    pub value: [f32; 3],
+}
+
+/// The points of one pyramid level.
+#[derive(Clone, Debug)]
+pub struct TemplateLevel {
+    pub points: Vec<TemplatePoint>,
+    /// 1 for a channel with contrast in the template, 0 for a flat one (its
+    /// correlation would be noise).
+    pub channel_weights: [f32; 3],
+    /// Largest point distance from the reference point, level pixels.
+    pub radius: f32,
+    /// The angle step that moves the farthest point by about one level pixel.
+    pub angle_step_deg: f64,
+}
+
+/// The annotated view, ready to align.
+#[derive(Clone, Debug)]
+pub struct Template {
+    /// The annotated pose, native pixels.
+    pub pose: ImagePose,
+    pub symmetry_order: u32,
+    pub native_size: (u32, u32),
+    /// Levels searched: `coarsest` down to `finest` (scale 1/2^k).
+    pub coarsest: usize,
+    pub finest: usize,
+    levels: Vec<TemplateLevel>,
+}
+
+#[derive(Deserialize)]
+struct Label {
+    u: f64,
+    v: f64,
+    theta_deg: f64,
+}
+
+impl Template {
+    /// Builds a template from the annotated image, its mask (≥ 128 = object) and
+    /// pose. Points are the pixels inside the mask plus a one-pixel ring just outside
+    /// it, so the object's outline against the platform contributes too.
+    pub fn new(image: &RgbImage, mask: &GrayImage, pose: ImagePose, symmetry_order: u32) -> Result<Self, String> {
+        if image.dimensions() != mask.dimensions() {
+            return Err(format!(
+                "mask is {}x{} but the image is {}x{}",
+                mask.width(),
+                mask.height(),
+                image.width(),
+                image.height()
+            ));
+        }
+        let extent = mask_extent(mask).ok_or("mask is empty (no pixel >= 128 marks the object)")?;
+        let mut coarsest = 0;
+        while coarsest < MAX_LEVEL && extent / f64::from(1u32 << (coarsest + 1)) >= MIN_COARSE_EXTENT_PX {
+            coarsest += 1;
+        }
+        let finest = coarsest.min(1);
+        let pyramid = Pyramid::new(Plane::from_rgb(image, Some(mask)), coarsest + 1);
+        let levels = (0..=coarsest)
+            .map(|k| {
+                let scale = 0.5f64.powi(k as i32);
+                level_points(pyramid.level(k), (pose.u * scale, pose.v * scale))
+            })
+            .collect::<Option<Vec<_>>>()
+            .ok_or("the object leaves fewer than 8 sample points, or no contrast in any colour channel, at some pyramid level")?;
+        Ok(Self {
+            pose,
+            symmetry_order: symmetry_order.max(1),
+            native_size: image.dimensions(),
+            coarsest,
+            finest,
+            levels,
+        })
+    }
+
+    /// Reads `image.png`, `mask.png` and `label.json` (`{u, v, theta_deg}`) of `dir`,
+    /// the layout of a data set's `annotated/` folder.
+    pub fn load(dir: &Path, symmetry_order: u32) -> Result<Self, AlignError> {
+        let read = |name: &str| {
+            let path = dir.join(name);
+            image::open(&path).map_err(|e| AlignError::Unreadable { path, what: format!("not a readable image ({e})") })
+        };
+        let image = read("image.png")?.to_rgb8();
+        let mask = read("mask.png")?.to_luma8();
+        let label_path = dir.join("label.json");
+        let text = std::fs::read_to_string(&label_path)
+            .map_err(|e| AlignError::Unreadable { path: label_path.clone(), what: e.to_string() })?;
+        let label: Label = serde_json::from_str(&text).map_err(|e| AlignError::Invalid {
+            path: label_path.clone(),
+            what: format!("label does not parse as {{u, v, theta_deg}} ({e})"),
+        })?;
+        let pose = ImagePose::new(label.u, label.v, label.theta_deg);
+        Self::new(&image, &mask, pose, symmetry_order)
+            .map_err(|what| AlignError::Invalid { path: dir.join("mask.png"), what })
+    }
+
+    /// The points of level `k`.
+    pub fn level(&self, k: usize) -> &TemplateLevel {
+        &self.levels[k]
+    }
+}
+
+/// The larger side of the mask's bounding box, native pixels.
+fn mask_extent(mask: &GrayImage) -> Option<f64> {
+    let (mut x0, mut y0, mut x1, mut y1) = (u32::MAX, u32::MAX, 0, 0);
+    for (x, y, p) in mask.enumerate_pixels() {
+        if p.0[0] >= 128 {
+            (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
+        }
+    }
+    (x0 != u32::MAX).then(|| f64::from((x1 - x0 + 1).max(y1 - y0 + 1)))
+}
+
+fn level_points(plane: &Plane, reference: (f64, f64)) -> Option<TemplateLevel> {
+    let (w, h) = (plane.width, plane.height);
+    let coverage = |x: usize, y: usize| plane.data[y * w + x][3];
+    let in_ring = |x: usize, y: usize| {
+        coverage(x, y) <= 0.05
+            && (-1isize..=1).any(|dy| {
+                (-1isize..=1).any(|dx| {
+                    let (nx, ny) = (x as isize + dx, y as isize + dy);
+                    nx >= 0
+                        && ny >= 0
+                        && (nx as usize) < w
+                        && (ny as usize) < h
+                        && coverage(nx as usize, ny as usize) >= 0.5
+                })
+            })
+    };
+    let selected: Vec<(usize, usize)> = (0..h)
+        .flat_map(|y| (0..w).map(move |x| (x, y)))
+        .filter(|&(x, y)| coverage(x, y) >= 0.95 || in_ring(x, y))
+        .collect();
+    if selected.len() < 8 {
+        return None;
+    }
+    // A regular sub-grid keeps the points spread over the whole object.
+    let stride = ((selected.len() as f64 / MAX_POINTS as f64).sqrt().ceil() as usize).max(1);
+    let kept: Vec<_> = selected.into_iter().filter(|&(x, y)| x % stride == 0 && y % stride == 0).collect();
+    let n = kept.len() as f32;
+    let mut mean = [0.0f32; 3];
+    for &(x, y) in &kept {
+        for (c, m) in mean.iter_mut().enumerate() {
+            *m += plane.data[y * w + x][c] / n;
+        }
+    }
+    let mut norm = [0.0f32; 3];
+    for &(x, y) in &kept {
+        for c in 0..3 {
+            norm[c] += (plane.data[y * w + x][c] - mean[c]).powi(2);
+        }
+    }
+    // A channel whose standard deviation is under 1/500 of full scale is flat.
+    let channel_weights = norm.map(|s| if (s / n).sqrt() > 2e-3 { 1.0 } else { 0.0 });
+    let points: Vec<TemplatePoint> = kept
+        .iter()
+        .map(|&(x, y)| {
+            let p = plane.data[y * w + x];
+            let value = std::array::from_fn(|c| if norm[c] > 0.0 { (p[c] - mean[c]) / norm[c].sqrt() } else { 0.0 });
+            TemplatePoint {
+                dx: (x as f64 + 0.5 - reference.0) as f32,
+                dy: (y as f64 + 0.5 - reference.1) as f32,
+                value,
+            }
+        })
+        .collect();
+    if channel_weights.iter().all(|&c| c == 0.0) {
+        return None;
+    }
+    let radius = points.iter().map(|p| p.dx.hypot(p.dy)).fold(1.0f32, f32::max);
+    let angle_step_deg = (1.0 / f64::from(radius)).to_degrees().min(MAX_ANGLE_STEP_DEG);
+    Some(TemplateLevel { points, channel_weights, radius, angle_step_deg })
+}
