@@ -29,10 +29,15 @@ for dataset in "$@"; do
     steal_pct=$(echo "scale=1; 100 * ($steal1 - $steal0) / ($total1 - $total0)" | bc)
     eval_json=$("$pr3" eval --model "$out/model" --dataset "$dataset" --json --details "$out/details.csv")
     echo "$eval_json"
+    # The same weights without the template alignment: what the network alone gives.
+    network_json=$("$pr3" eval --model "$out/model" --dataset "$dataset" --json --no-align \
+        --details "$out/details-network.csv")
+    echo "network alone: $network_json"
     "$pr3" predict --model "$out/model" --images "$dataset"/test/*.jpg --out "$out/preds.csv"
     scorer_json=$(python3 "$scorer" "$dataset" "$out/preds.csv" --json)
     echo "independent scorer: $scorer_json"
     "$pr3" bench --dataset "$dataset" --model "$out/model" | tee "$out/bench.txt"
-    printf '{"dataset":"%s","flags":"%s","train_wall_s":%.1f,"cpu_steal_pct":%s,"eval":%s,"scorer":%s}\n' \
-        "$name" "${PR3_TRAIN_FLAGS:-}" "$train_s" "$steal_pct" "$eval_json" "$scorer_json" >> "$repo/bench/out/runs.jsonl"
+    printf '{"dataset":"%s","flags":"%s","train_wall_s":%.1f,"cpu_steal_pct":%s,"eval":%s,"network_only":%s,"scorer":%s}\n' \
+        "$name" "${PR3_TRAIN_FLAGS:-}" "$train_s" "$steal_pct" "$eval_json" "$network_json" "$scorer_json" \
+        >> "$repo/bench/out/runs.jsonl"
 done

@@ -17,6 +17,12 @@ mod search;
 mod template;
 
 pub use error::AlignError;
-pub use pyramid::{Plane, Pyramid};
+pub use pyramid::{Features, Plane, Pyramid};
 pub use search::{align, AlignConfig, Alignment, AngleSearch};
 pub use template::{Template, TemplateLevel};
+
+/// ZNCC of `template` level `k` at level coordinates (u, v) and angle `theta_deg`
+/// (bilinear sampling), for diagnosis.
+pub fn debug_score(template: &Template, pyramid: &Pyramid, k: usize, u: f64, v: f64, theta_deg: f64) -> f32 {
+    score::score_continuous(template.level(k), pyramid.level(k), u, v, theta_deg - template.pose.theta_deg)
+}

@@ -5,6 +5,25 @@
 //! native coordinate x sits at x / 2^k on level k, exactly.
 
 use image::RgbImage;
+use serde::{Deserialize, Serialize};
+
+/// The three channels the correlation compares.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Features {
+    /// Red, green, blue.
+    Rgb,
+    /// Two opponent chromaticities, (R − G)/S and (R + G − 2B)/S with S = R + G + B,
+    /// and the intensity S/3. The chromaticities do not change when shading or a
+    /// light change scales a surface's brightness, which raw RGB does: on a curved,
+    /// uniformly coloured object the shading pattern otherwise outvotes its shape.
+    #[default]
+    Opponent,
+}
+
+/// Chromaticities of pixels darker than this (of full scale 3) are damped: in
+/// shadows and on black surfaces they are mostly noise.
+const DARK: f32 = 0.15;
 
 /// One pyramid level: row-major RGBA pixels as f32 in [0, 1]. The fourth channel
 /// carries a template's mask coverage and is 0 for camera images.
@@ -16,15 +35,24 @@ pub struct Plane {
 }
 
 impl Plane {
-    /// Converts an RGB image, with `alpha` (if given, the same size) as fourth channel.
-    pub fn from_rgb(image: &RgbImage, alpha: Option<&image::GrayImage>) -> Self {
+    /// Converts an RGB image to `features`, with `alpha` (if given, the same size) as
+    /// fourth channel.
+    pub fn from_rgb(image: &RgbImage, alpha: Option<&image::GrayImage>, features: Features) -> Self {
         let (w, h) = (image.width() as usize, image.height() as usize);
         let data = image
             .pixels()
             .enumerate()
             .map(|(i, p)| {
                 let a = alpha.map_or(0.0, |m| m.as_raw()[i] as f32 / 255.0);
-                [p.0[0] as f32 / 255.0, p.0[1] as f32 / 255.0, p.0[2] as f32 / 255.0, a]
+                let [r, g, b] = p.0.map(|c| c as f32 / 255.0);
+                match features {
+                    Features::Rgb => [r, g, b, a],
+                    Features::Opponent => {
+                        let s = r + g + b;
+                        let d = s.max(DARK);
+                        [(r - g) / d, (r + g - 2.0 * b) / d, s / 3.0, a]
+                    }
+                }
             })
             .collect();
         Self { width: w, height: h, data }
@@ -111,7 +139,7 @@ mod tests {
         let mut img = RgbImage::new(4, 2);
         img.put_pixel(0, 0, image::Rgb([255, 0, 0]));
         img.put_pixel(3, 1, image::Rgb([0, 255, 0]));
-        let half = Plane::from_rgb(&img, None).half();
+        let half = Plane::from_rgb(&img, None, Features::Rgb).half();
         assert_eq!((half.width, half.height), (2, 1));
         assert!((half.data[0][0] - 0.25).abs() < 1e-6 && half.data[0][1] == 0.0);
         assert!((half.data[1][1] - 0.25).abs() < 1e-6 && half.data[1][0] == 0.0);
@@ -121,7 +149,7 @@ mod tests {
     fn bilinear_hits_pixel_centres_and_interpolates_between() {
         let mut img = RgbImage::new(2, 1);
         img.put_pixel(1, 0, image::Rgb([255, 255, 255]));
-        let plane = Plane::from_rgb(&img, None);
+        let plane = Plane::from_rgb(&img, None, Features::Rgb);
         assert_eq!(plane.bilinear(0.5, 0.5)[0], 0.0);
         assert_eq!(plane.bilinear(1.5, 0.5)[0], 1.0);
         assert!((plane.bilinear(1.0, 0.5)[0] - 0.5).abs() < 1e-6);

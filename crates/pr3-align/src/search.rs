@@ -1,6 +1,6 @@
 //! Coarse-to-fine pose search.
 
-use crate::pyramid::{Plane, Pyramid};
+use crate::pyramid::{Features, Plane, Pyramid};
 use crate::score::{rotated_offsets, score_continuous, score_lattice};
 use crate::template::Template;
 use image::RgbImage;
@@ -25,11 +25,29 @@ pub struct AlignConfig {
     pub angles: AngleSearch,
     /// Distinct coarse candidates refined further.
     pub candidates: usize,
+    /// The channels compared.
+    #[serde(default)]
+    pub features: Features,
+    /// When the best pose in the window scores below this, the whole image is
+    /// searched as well and the better result kept: the network then most likely
+    /// looked at something else (a distractor, a shadow). `None`: the window only.
+    #[serde(default = "default_global_below")]
+    pub global_below: Option<f64>,
+}
+
+fn default_global_below() -> Option<f64> {
+    Some(0.45)
 }
 
 impl Default for AlignConfig {
     fn default() -> Self {
-        Self { search_radius_px: 128.0, angles: AngleSearch::Full, candidates: 5 }
+        Self {
+            search_radius_px: 128.0,
+            angles: AngleSearch::Full,
+            candidates: 8,
+            features: Features::default(),
+            global_below: default_global_below(),
+        }
     }
 }
 
@@ -64,8 +82,15 @@ pub fn align(template: &Template, image: &RgbImage, prior: &ImagePose, cfg: &Ali
         &resized
     };
     let prior = prior.rescaled(own, native);
-    let pyramid = Pyramid::new(Plane::from_rgb(image, None), template.coarsest + 1);
-    let best = search(template, &pyramid, &prior, cfg);
+    let pyramid = Pyramid::new(Plane::from_rgb(image, None, template.features), template.coarsest + 1);
+    let mut best = search(template, &pyramid, &prior, cfg);
+    if cfg.global_below.is_some_and(|threshold| f64::from(best.score) < threshold) {
+        let whole = AlignConfig { search_radius_px: f64::from(native.0.max(native.1)), ..*cfg };
+        let wide = search(template, &pyramid, &prior, &whole);
+        if wide.score > best.score {
+            best = wide;
+        }
+    }
     let scale = f64::from(1u32 << template.finest);
     let pose = ImagePose::new(best.u * scale, best.v * scale, best.theta).rescaled(native, own);
     Alignment { pose, score: f64::from(best.score) }
@@ -128,11 +153,14 @@ fn coarse(template: &Template, pyramid: &Pyramid, prior: &ImagePose, cfg: &Align
     }
     all.sort_by(|a, b| b.score.total_cmp(&a.score));
     // Non-maximum suppression: a kept pose must differ from every kept one by more
-    // than two pixels or two angle steps.
+    // than two angle steps or by half the object's radius. The coarse peak is blunt,
+    // so a looser rule fills the list with shifted copies of one wrong pose (a
+    // head-to-tail flip, typically) and drops the right one.
+    let separation = 0.5 * f64::from(level.radius);
     let mut kept: Vec<Candidate> = Vec::with_capacity(cfg.candidates);
     for c in all {
         let distinct = kept.iter().all(|q| {
-            (c.u - q.u).hypot(c.v - q.v) > 2.0
+            (c.u - q.u).hypot(c.v - q.v) > separation
                 || angle_error_deg(c.theta, q.theta, template.symmetry_order) > 2.0 * step
         });
         if distinct {

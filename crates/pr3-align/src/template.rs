@@ -1,6 +1,6 @@
 //! The template: sample points of the annotated view at each pyramid level.
 
-use crate::pyramid::{Plane, Pyramid};
+use crate::pyramid::{Features, Plane, Pyramid};
 use crate::AlignError;
 use image::{GrayImage, RgbImage};
 use pr3_types::ImagePose;
@@ -45,6 +45,7 @@ pub struct Template {
     pub pose: ImagePose,
     pub symmetry_order: u32,
     pub native_size: (u32, u32),
+    pub features: Features,
     /// Levels searched: `coarsest` down to `finest` (scale 1/2^k).
     pub coarsest: usize,
     pub finest: usize,
@@ -62,7 +63,13 @@ impl Template {
     /// Builds a template from the annotated image, its mask (≥ 128 = object) and
     /// pose. Points are the pixels inside the mask plus a one-pixel ring just outside
     /// it, so the object's outline against the platform contributes too.
-    pub fn new(image: &RgbImage, mask: &GrayImage, pose: ImagePose, symmetry_order: u32) -> Result<Self, String> {
+    pub fn new(
+        image: &RgbImage,
+        mask: &GrayImage,
+        pose: ImagePose,
+        symmetry_order: u32,
+        features: Features,
+    ) -> Result<Self, String> {
         if image.dimensions() != mask.dimensions() {
             return Err(format!(
                 "mask is {}x{} but the image is {}x{}",
@@ -78,7 +85,7 @@ impl Template {
             coarsest += 1;
         }
         let finest = coarsest.min(1);
-        let pyramid = Pyramid::new(Plane::from_rgb(image, Some(mask)), coarsest + 1);
+        let pyramid = Pyramid::new(Plane::from_rgb(image, Some(mask), features), coarsest + 1);
         let levels = (0..=coarsest)
             .map(|k| {
                 let scale = 0.5f64.powi(k as i32);
@@ -90,6 +97,7 @@ impl Template {
             pose,
             symmetry_order: symmetry_order.max(1),
             native_size: image.dimensions(),
+            features,
             coarsest,
             finest,
             levels,
@@ -98,7 +106,7 @@ impl Template {
 
     /// Reads `image.png`, `mask.png` and `label.json` (`{u, v, theta_deg}`) of `dir`,
     /// the layout of a data set's `annotated/` folder.
-    pub fn load(dir: &Path, symmetry_order: u32) -> Result<Self, AlignError> {
+    pub fn load(dir: &Path, symmetry_order: u32, features: Features) -> Result<Self, AlignError> {
         let read = |name: &str| {
             let path = dir.join(name);
             image::open(&path).map_err(|e| AlignError::Unreadable { path, what: format!("not a readable image ({e})") })
@@ -113,7 +121,7 @@ impl Template {
             what: format!("label does not parse as {{u, v, theta_deg}} ({e})"),
         })?;
         let pose = ImagePose::new(label.u, label.v, label.theta_deg);
-        Self::new(&image, &mask, pose, symmetry_order)
+        Self::new(&image, &mask, pose, symmetry_order, features)
             .map_err(|what| AlignError::Invalid { path: dir.join("mask.png"), what })
     }
 

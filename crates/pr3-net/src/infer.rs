@@ -38,7 +38,9 @@ impl Estimator {
     pub fn load(dir: &Path, device: Device) -> Result<Self, NetError> {
         let (checkpoint, vs, net) = load_checkpoint(dir, device)?;
         let aligner = match checkpoint.align {
-            Some(cfg) => Some((Template::load(&dir.join(TEMPLATE_DIR), checkpoint.net.symmetry_order)?, cfg)),
+            Some(cfg) => {
+                Some((Template::load(&dir.join(TEMPLATE_DIR), checkpoint.net.symmetry_order, cfg.features)?, cfg))
+            }
             None => None,
         };
         Ok(Self { checkpoint, _vs: vs, net, device, aligner })

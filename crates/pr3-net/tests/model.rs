@@ -1,7 +1,7 @@
 //! Branch output shapes, and the save/load round trip with refusal of mismatched files.
 
 use pr3_net::checkpoint::{load_checkpoint, save_checkpoint, Checkpoint, WEIGHTS_FILE};
-use pr3_net::{NetConfig, NetError, PoseHead, Pr3Net};
+use pr3_net::{Estimator, NetConfig, NetError, PoseHead, Pr3Net};
 use tch::{nn, Device, Kind, Tensor};
 
 fn config(width: u32, height: u32) -> NetConfig {
@@ -88,4 +88,26 @@ fn checkpoint_round_trip_and_refusals() {
     assert!(msg.contains("config.json") && msg.contains("not a PR3Net model config"), "{msg}");
     let msg = load_checkpoint(&dir.path().join("nope"), Device::Cpu).err().expect("load must fail").to_string();
     assert!(msg.contains("model folder not found"), "{msg}");
+}
+
+#[test]
+fn a_model_that_aligns_needs_its_template() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(64, 48);
+    let vs = nn::VarStore::new(Device::Cpu);
+    let _ = Pr3Net::new(&vs.root(), &cfg);
+    let checkpoint = Checkpoint::new(cfg, "toy".into(), (128, 96));
+    assert!(checkpoint.align.is_some(), "models align by default");
+    save_checkpoint(dir.path(), &checkpoint, &vs).unwrap();
+    let msg = Estimator::load(dir.path(), Device::Cpu).err().expect("load must fail").to_string();
+    assert!(msg.contains("template") && msg.contains("image.png"), "{msg}");
+
+    // Without alignment in its config the same folder loads and estimates.
+    save_checkpoint(dir.path(), &Checkpoint { align: None, ..checkpoint }, &vs).unwrap();
+    let estimator = Estimator::load(dir.path(), Device::Cpu).unwrap();
+    assert!(!estimator.aligns());
+    let image = image::DynamicImage::new_rgb8(128, 96);
+    let estimate = estimator.estimate_one(&image);
+    assert_eq!(estimate.pose, estimate.network);
+    assert!(estimate.align_score.is_none());
 }

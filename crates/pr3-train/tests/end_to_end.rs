@@ -43,12 +43,13 @@ fn short_training_beats_an_untrained_model() {
     let trained_dir = dir.path().join("trained");
     let report = pr3_train::train(&dataset, &tiny_config(4), Device::Cpu, &trained_dir).unwrap();
     assert!(report.last_finetune_loss.is_some(), "fine-tuning ran");
-    for file in ["config.json", "model.safetensors", "metrics.json"] {
+    for file in ["config.json", "model.safetensors", "metrics.json", "template/image.png", "template/mask.png"] {
         assert!(trained_dir.join(file).is_file(), "{file} written");
     }
 
+    // The network alone first: alignment would hide what training taught it.
     let score = |model: &std::path::Path| {
-        let estimator = Estimator::load(model, Device::Cpu).unwrap();
+        let estimator = Estimator::load(model, Device::Cpu).unwrap().without_alignment();
         evaluate_test_split(&estimator, &data).unwrap().metrics
     };
     let before = score(&untrained_dir);
@@ -60,4 +61,15 @@ fn short_training_beats_an_untrained_model() {
     assert!(after.ape < 0.6 * before.ape, "APE {:.2} not clearly below untrained {:.2}", after.ape, before.ape);
     let (first, last) = (report.epoch_losses[0], *report.epoch_losses.last().unwrap());
     assert!(last < 0.85 * first, "supervised loss did not fall: {first:.2} -> {last:.2}");
+
+    // With the model's template aligned at the network's estimate, the angle the
+    // network has not learnt yet comes from the full-rotation search.
+    let aligned = evaluate_test_split(&Estimator::load(&trained_dir, Device::Cpu).unwrap(), &data).unwrap();
+    eprintln!("aligned   {:?}", aligned.metrics);
+    assert!(aligned.items.iter().all(|(_, e, _)| e.align_score.is_some()), "alignment ran on every image");
+    assert!(
+        aligned.metrics.sr >= 90.0 && aligned.metrics.ape < 0.5 * after.ape && aligned.metrics.aae < 0.25 * after.aae,
+        "alignment did not fix the pose: {:?} vs network {after:?}",
+        aligned.metrics
+    );
 }
