@@ -43,34 +43,54 @@ impl Sums {
 }
 
 /// The level's point offsets rotated by `delta_deg` (counter-clockwise on screen)
-/// and rounded to whole pixels, for lattice positions.
-pub(crate) fn rotated_offsets(level: &TemplateLevel, delta_deg: f64) -> Vec<(isize, isize)> {
-    let (s, c) = delta_deg.to_radians().sin_cos();
-    let (s, c) = (s as f32, c as f32);
-    level
-        .points
-        .iter()
-        .map(|p| {
-            // A lattice position sits at a pixel centre, so the sample lies in
-            // pixel x + round(offset).
-            let ox = c * p.dx + s * p.dy;
-            let oy = -s * p.dx + c * p.dy;
-            ((ox + 0.5).floor() as isize, (oy + 0.5).floor() as isize)
-        })
-        .collect()
+/// and rounded to whole pixels, for lattice positions on a plane `width` wide.
+pub(crate) struct LatticeOffsets {
+    xy: Vec<(isize, isize)>,
+    /// Row-major index offsets, for positions where every point falls inside.
+    linear: Vec<isize>,
+    min: (isize, isize),
+    max: (isize, isize),
+}
+
+impl LatticeOffsets {
+    pub(crate) fn new(level: &TemplateLevel, delta_deg: f64, width: usize) -> Self {
+        let (s, c) = delta_deg.to_radians().sin_cos();
+        let (s, c) = (s as f32, c as f32);
+        let xy: Vec<(isize, isize)> = level
+            .points
+            .iter()
+            .map(|p| {
+                // A lattice position sits at a pixel centre, so the sample lies in
+                // pixel x + round(offset).
+                let ox = c * p.dx + s * p.dy;
+                let oy = -s * p.dx + c * p.dy;
+                ((ox + 0.5).floor() as isize, (oy + 0.5).floor() as isize)
+            })
+            .collect();
+        let linear = xy.iter().map(|&(x, y)| y * width as isize + x).collect();
+        let min = xy.iter().fold((isize::MAX, isize::MAX), |m, &(x, y)| (m.0.min(x), m.1.min(y)));
+        let max = xy.iter().fold((isize::MIN, isize::MIN), |m, &(x, y)| (m.0.max(x), m.1.max(y)));
+        Self { xy, linear, min, max }
+    }
 }
 
 /// ZNCC with the reference point at the centre of pixel (x, y), nearest sampling.
-pub(crate) fn score_lattice(
-    level: &TemplateLevel,
-    plane: &Plane,
-    offsets: &[(isize, isize)],
-    x: isize,
-    y: isize,
-) -> f32 {
+pub(crate) fn score_lattice(level: &TemplateLevel, plane: &Plane, offsets: &LatticeOffsets, x: isize, y: isize) -> f32 {
     let mut sums = Sums::default();
-    for (p, &(ox, oy)) in level.points.iter().zip(offsets) {
-        sums.add(&p.value, plane.clamped(x + ox, y + oy));
+    let inside = x + offsets.min.0 >= 0
+        && y + offsets.min.1 >= 0
+        && x + offsets.max.0 < plane.width as isize
+        && y + offsets.max.1 < plane.height as isize;
+    if inside {
+        // The common case, without per-sample clamping.
+        let base = y * plane.width as isize + x;
+        for (p, &off) in level.points.iter().zip(&offsets.linear) {
+            sums.add(&p.value, &plane.data[(base + off) as usize]);
+        }
+    } else {
+        for (p, &(ox, oy)) in level.points.iter().zip(&offsets.xy) {
+            sums.add(&p.value, plane.clamped(x + ox, y + oy));
+        }
     }
     sums.zncc(level.points.len(), &level.channel_weights)
 }

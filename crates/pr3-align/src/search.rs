@@ -1,7 +1,7 @@
 //! Coarse-to-fine pose search.
 
 use crate::pyramid::{Features, Plane, Pyramid};
-use crate::score::{rotated_offsets, score_continuous, score_lattice};
+use crate::score::{score_continuous, score_lattice, LatticeOffsets};
 use crate::template::Template;
 use image::RgbImage;
 use pr3_types::{angle_error_deg, ImagePose};
@@ -143,7 +143,7 @@ fn coarse(template: &Template, pyramid: &Pyramid, prior: &ImagePose, cfg: &Align
     let (xs, ys) = (range(prior.u * scale, plane.width), range(prior.v * scale, plane.height));
     let mut all = Vec::new();
     for &theta in &angles {
-        let offsets = rotated_offsets(level, theta - template.pose.theta_deg);
+        let offsets = LatticeOffsets::new(level, theta - template.pose.theta_deg, plane.width);
         for y in ys.clone() {
             for x in xs.clone() {
                 let score = score_lattice(level, plane, &offsets, x, y);
@@ -183,7 +183,7 @@ fn refine_lattice(template: &Template, plane: &Plane, k: usize, c: &Candidate, p
     let mut best = Candidate { score: f32::MIN, ..*c };
     for j in -n..=n {
         let theta = c.theta + j as f64 * step;
-        let offsets = rotated_offsets(level, theta - template.pose.theta_deg);
+        let offsets = LatticeOffsets::new(level, theta - template.pose.theta_deg, plane.width);
         for y in cy - 2..=cy + 2 {
             for x in cx - 2..=cx + 2 {
                 let score = score_lattice(level, plane, &offsets, x, y);
