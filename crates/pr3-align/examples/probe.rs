@@ -9,7 +9,7 @@ fn main() {
     let p: Vec<f64> = a[3..6].iter().map(|x| x.parse().unwrap()).collect();
     let truth = ImagePose::new(p[0], p[1], p[2]);
     for k in (t.finest..=t.coarsest).rev() {
-        let pyr = Pyramid::new(Plane::from_rgb(&img, None, t.features), t.coarsest + 1);
+        let pyr = Pyramid::new(&img, None, t.features, t.finest, t.coarsest);
         let s = 0.5f64.powi(k as i32);
         let sc = pr3_align::debug_score(&t, &pyr, k, truth.u * s, truth.v * s, truth.theta_deg);
         let fl = pr3_align::debug_score(&t, &pyr, k, truth.u * s, truth.v * s, truth.theta_deg + 180.0);

@@ -35,27 +35,41 @@ pub struct Plane {
 }
 
 impl Plane {
-    /// Converts an RGB image to `features`, with `alpha` (if given, the same size) as
-    /// fourth channel.
-    pub fn from_rgb(image: &RgbImage, alpha: Option<&image::GrayImage>, features: Features) -> Self {
-        let (w, h) = (image.width() as usize, image.height() as usize);
-        let data = image
-            .pixels()
-            .enumerate()
-            .map(|(i, p)| {
-                let a = alpha.map_or(0.0, |m| m.as_raw()[i] as f32 / 255.0);
-                let [r, g, b] = p.0.map(|c| c as f32 / 255.0);
-                match features {
-                    Features::Rgb => [r, g, b, a],
-                    Features::Opponent => {
-                        let s = r + g + b;
-                        let d = s.max(DARK);
-                        [(r - g) / d, (r + g - 2.0 * b) / d, s / 3.0, a]
+    /// An RGB image (and `alpha`, if given, the same size) as a plane, colour
+    /// channels in [0, 1]. `shrink` = 2^k box-averages it down to level k on the way.
+    fn from_rgb(image: &RgbImage, alpha: Option<&image::GrayImage>, shrink: usize) -> Self {
+        let (w, h) = (image.width() as usize / shrink, image.height() as usize / shrink);
+        let (rgb, stride) = (image.as_raw(), image.width() as usize);
+        let norm = 1.0 / (255.0 * (shrink * shrink) as f32);
+        let mut data = Vec::with_capacity(w * h);
+        for y in 0..h {
+            for x in 0..w {
+                let mut p = [0.0f32; 4];
+                for yy in y * shrink..(y + 1) * shrink {
+                    for xx in x * shrink..(x + 1) * shrink {
+                        let i = yy * stride + xx;
+                        for c in 0..3 {
+                            p[c] += f32::from(rgb[3 * i + c]);
+                        }
+                        p[3] += alpha.map_or(0.0, |m| f32::from(m.as_raw()[i]));
                     }
                 }
-            })
-            .collect();
+                data.push(p.map(|v| v * norm));
+            }
+        }
         Self { width: w, height: h, data }
+    }
+
+    /// Converts colour channels 0-2 to `features` in place (channel 3 is kept).
+    fn convert(&mut self, features: Features) {
+        if features == Features::Opponent {
+            for p in &mut self.data {
+                let [r, g, b, a] = *p;
+                let s = r + g + b;
+                let d = s.max(DARK);
+                *p = [(r - g) / d, (r + g - 2.0 * b) / d, s / 3.0, a];
+            }
+        }
     }
 
     /// The pixel at (x, y), with coordinates clamped into the plane: samples that
@@ -107,26 +121,33 @@ impl Plane {
     }
 }
 
-/// Levels 0 (native) to `levels - 1`.
+/// Levels `first` to `last` of an image: level k is the image box-averaged by 2^k,
+/// then converted to the features (so that every level, of the template and of a
+/// camera image alike, is made the same way).
 #[derive(Clone, Debug)]
 pub struct Pyramid {
-    pub levels: Vec<Plane>,
+    first: usize,
+    levels: Vec<Plane>,
 }
 
 impl Pyramid {
-    /// Builds `levels` levels (at least one) from a native plane.
-    pub fn new(native: Plane, levels: usize) -> Self {
-        let mut out = vec![native];
-        while out.len() < levels.max(1) {
-            let next = out.last().expect("at least the native level").half();
-            out.push(next);
+    /// Builds levels `first..=last`; `alpha` (a mask, the image's size) becomes
+    /// channel 3.
+    pub fn new(image: &RgbImage, alpha: Option<&image::GrayImage>, features: Features, first: usize, last: usize) -> Self {
+        let mut levels = vec![Plane::from_rgb(image, alpha, 1 << first)];
+        for _ in first..last {
+            let next = levels.last().expect("at least the first level").half();
+            levels.push(next);
         }
-        Self { levels: out }
+        for plane in &mut levels {
+            plane.convert(features);
+        }
+        Self { first, levels }
     }
 
-    /// Level `k` (scale 1/2^k).
+    /// Level `k` (scale 1/2^k); panics outside the levels built.
     pub fn level(&self, k: usize) -> &Plane {
-        &self.levels[k]
+        &self.levels[k - self.first]
     }
 }
 
@@ -139,7 +160,8 @@ mod tests {
         let mut img = RgbImage::new(4, 2);
         img.put_pixel(0, 0, image::Rgb([255, 0, 0]));
         img.put_pixel(3, 1, image::Rgb([0, 255, 0]));
-        let half = Plane::from_rgb(&img, None, Features::Rgb).half();
+        let half = Plane::from_rgb(&img, None, 1).half();
+        assert_eq!(Plane::from_rgb(&img, None, 2).data, half.data, "direct and stepwise shrink agree");
         assert_eq!((half.width, half.height), (2, 1));
         assert!((half.data[0][0] - 0.25).abs() < 1e-6 && half.data[0][1] == 0.0);
         assert!((half.data[1][1] - 0.25).abs() < 1e-6 && half.data[1][0] == 0.0);
@@ -149,7 +171,7 @@ mod tests {
     fn bilinear_hits_pixel_centres_and_interpolates_between() {
         let mut img = RgbImage::new(2, 1);
         img.put_pixel(1, 0, image::Rgb([255, 255, 255]));
-        let plane = Plane::from_rgb(&img, None, Features::Rgb);
+        let plane = Plane::from_rgb(&img, None, 1);
         assert_eq!(plane.bilinear(0.5, 0.5)[0], 0.0);
         assert_eq!(plane.bilinear(1.5, 0.5)[0], 1.0);
         assert!((plane.bilinear(1.0, 0.5)[0] - 0.5).abs() < 1e-6);

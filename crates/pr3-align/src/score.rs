@@ -42,8 +42,30 @@ impl Sums {
     }
 }
 
-/// The level's point offsets rotated by `delta_deg` (counter-clockwise on screen)
-/// and rounded to whole pixels, for lattice positions on a plane `width` wide.
+/// Parallax of a 3-D object seen off the optical axis: a point at height z above the
+/// reference point's height appears displaced by (p − c)·z/H, away from the
+/// principal point c, with H the camera height. The template models z/H as linear
+/// in the point's offset, h = γ·o: one 2-vector γ per object, in the template's
+/// frame (so it turns with the object).
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct Parallax {
+    /// p − c at this level, pixels.
+    pub from_centre: (f32, f32),
+    /// γ at this level (per level pixel).
+    pub gamma: [f32; 2],
+}
+
+impl Parallax {
+    #[inline]
+    fn displacement(&self, dx: f32, dy: f32) -> (f32, f32) {
+        let h = self.gamma[0] * dx + self.gamma[1] * dy;
+        (self.from_centre.0 * h, self.from_centre.1 * h)
+    }
+}
+
+/// The level's point offsets rotated by `delta_deg` (counter-clockwise on screen),
+/// displaced by the parallax and rounded to whole pixels, for lattice positions on
+/// a plane `width` wide.
 pub(crate) struct LatticeOffsets {
     xy: Vec<(isize, isize)>,
     /// Row-major index offsets, for positions where every point falls inside.
@@ -53,7 +75,7 @@ pub(crate) struct LatticeOffsets {
 }
 
 impl LatticeOffsets {
-    pub(crate) fn new(level: &TemplateLevel, delta_deg: f64, width: usize) -> Self {
+    pub(crate) fn new(level: &TemplateLevel, delta_deg: f64, width: usize, parallax: &Parallax) -> Self {
         let (s, c) = delta_deg.to_radians().sin_cos();
         let (s, c) = (s as f32, c as f32);
         let xy: Vec<(isize, isize)> = level
@@ -62,8 +84,9 @@ impl LatticeOffsets {
             .map(|p| {
                 // A lattice position sits at a pixel centre, so the sample lies in
                 // pixel x + round(offset).
-                let ox = c * p.dx + s * p.dy;
-                let oy = -s * p.dx + c * p.dy;
+                let (px, py) = parallax.displacement(p.dx, p.dy);
+                let ox = c * p.dx + s * p.dy + px;
+                let oy = -s * p.dx + c * p.dy + py;
                 ((ox + 0.5).floor() as isize, (oy + 0.5).floor() as isize)
             })
             .collect();
@@ -96,14 +119,22 @@ pub(crate) fn score_lattice(level: &TemplateLevel, plane: &Plane, offsets: &Latt
 }
 
 /// ZNCC with the reference point at continuous level coordinates (u, v) and the
-/// template turned by `delta_deg`, bilinear sampling.
-pub(crate) fn score_continuous(level: &TemplateLevel, plane: &Plane, u: f64, v: f64, delta_deg: f64) -> f32 {
+/// template turned by `delta_deg` and displaced by the parallax, bilinear sampling.
+pub(crate) fn score_continuous(
+    level: &TemplateLevel,
+    plane: &Plane,
+    u: f64,
+    v: f64,
+    delta_deg: f64,
+    parallax: &Parallax,
+) -> f32 {
     let (s, c) = delta_deg.to_radians().sin_cos();
     let (s, c, u, v) = (s as f32, c as f32, u as f32, v as f32);
     let mut sums = Sums::default();
     for p in &level.points {
-        let x = u + c * p.dx + s * p.dy;
-        let y = v - s * p.dx + c * p.dy;
+        let (px, py) = parallax.displacement(p.dx, p.dy);
+        let x = u + c * p.dx + s * p.dy + px;
+        let y = v - s * p.dx + c * p.dy + py;
         sums.add(&p.value, &plane.bilinear(x, y));
     }
     sums.zncc(level.points.len(), &level.channel_weights)

@@ -33,6 +33,10 @@ pub struct AlignConfig {
     /// looked at something else (a distractor, a shadow). `None`: the window only.
     #[serde(default = "default_global_below")]
     pub global_below: Option<f64>,
+    /// The template's parallax gradient γ (see `Template::with_parallax`), learnt
+    /// from the unlabeled images when the model is trained.
+    #[serde(default)]
+    pub parallax: [f64; 2],
 }
 
 fn default_global_below() -> Option<f64> {
@@ -47,6 +51,7 @@ impl Default for AlignConfig {
             candidates: 8,
             features: Features::default(),
             global_below: default_global_below(),
+            parallax: [0.0; 2],
         }
     }
 }
@@ -82,7 +87,7 @@ pub fn align(template: &Template, image: &RgbImage, prior: &ImagePose, cfg: &Ali
         &resized
     };
     let prior = prior.rescaled(own, native);
-    let pyramid = Pyramid::new(Plane::from_rgb(image, None, template.features), template.coarsest + 1);
+    let pyramid = Pyramid::new(image, None, template.features, template.finest, template.coarsest);
     let mut best = search(template, &pyramid, &prior, cfg);
     if cfg.global_below.is_some_and(|threshold| f64::from(best.score) < threshold) {
         let whole = AlignConfig { search_radius_px: f64::from(native.0.max(native.1)), ..*cfg };
@@ -141,9 +146,11 @@ fn coarse(template: &Template, pyramid: &Pyramid, prior: &ImagePose, cfg: &Align
         lo..=hi
     };
     let (xs, ys) = (range(prior.u * scale, plane.width), range(prior.v * scale, plane.height));
+    // Parallax at the coarsest level is under a pixel or so: the prior's is enough.
+    let parallax = template.parallax_at(k, prior.u * scale, prior.v * scale);
     let mut all = Vec::new();
     for &theta in &angles {
-        let offsets = LatticeOffsets::new(level, theta - template.pose.theta_deg, plane.width);
+        let offsets = LatticeOffsets::new(level, theta - template.pose.theta_deg, plane.width, &parallax);
         for y in ys.clone() {
             for x in xs.clone() {
                 let score = score_lattice(level, plane, &offsets, x, y);
@@ -180,10 +187,11 @@ fn refine_lattice(template: &Template, plane: &Plane, k: usize, c: &Candidate, p
     let step = level.angle_step_deg;
     let n = (previous_step / step).ceil() as i64;
     let (cx, cy) = ((c.u * 2.0 - 0.5).round() as isize, (c.v * 2.0 - 0.5).round() as isize);
+    let parallax = template.parallax_at(k, c.u * 2.0, c.v * 2.0);
     let mut best = Candidate { score: f32::MIN, ..*c };
     for j in -n..=n {
         let theta = c.theta + j as f64 * step;
-        let offsets = LatticeOffsets::new(level, theta - template.pose.theta_deg, plane.width);
+        let offsets = LatticeOffsets::new(level, theta - template.pose.theta_deg, plane.width, &parallax);
         for y in cy - 2..=cy + 2 {
             for x in cx - 2..=cx + 2 {
                 let score = score_lattice(level, plane, &offsets, x, y);
@@ -201,7 +209,8 @@ fn refine_lattice(template: &Template, plane: &Plane, k: usize, c: &Candidate, p
 fn refine_continuous(template: &Template, plane: &Plane, k: usize, c: &Candidate) -> Candidate {
     let level = template.level(k);
     let theta0 = template.pose.theta_deg;
-    let score = |u: f64, v: f64, t: f64| score_continuous(level, plane, u, v, t - theta0);
+    let score =
+        |u: f64, v: f64, t: f64| score_continuous(level, plane, u, v, t - theta0, &template.parallax_at(k, u, v));
     let mut p = [c.u, c.v, c.theta];
     let mut best = score(p[0], p[1], p[2]);
     let mut h = [0.5, 0.5, 0.5 * level.angle_step_deg];

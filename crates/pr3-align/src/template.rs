@@ -46,6 +46,8 @@ pub struct Template {
     pub symmetry_order: u32,
     pub native_size: (u32, u32),
     pub features: Features,
+    /// Parallax gradient γ (per native pixel, template frame): see [`Template::with_parallax`].
+    pub parallax: [f64; 2],
     /// Levels searched: `coarsest` down to `finest` (scale 1/2^k).
     pub coarsest: usize,
     pub finest: usize,
@@ -85,7 +87,7 @@ impl Template {
             coarsest += 1;
         }
         let finest = coarsest.min(1);
-        let pyramid = Pyramid::new(Plane::from_rgb(image, Some(mask), features), coarsest + 1);
+        let pyramid = Pyramid::new(image, Some(mask), features, 0, coarsest);
         let levels = (0..=coarsest)
             .map(|k| {
                 let scale = 0.5f64.powi(k as i32);
@@ -98,6 +100,7 @@ impl Template {
             symmetry_order: symmetry_order.max(1),
             native_size: image.dimensions(),
             features,
+            parallax: [0.0; 2],
             coarsest,
             finest,
             levels,
@@ -123,6 +126,25 @@ impl Template {
         let pose = ImagePose::new(label.u, label.v, label.theta_deg);
         Self::new(&image, &mask, pose, symmetry_order, features)
             .map_err(|what| AlignError::Invalid { path: dir.join("mask.png"), what })
+    }
+
+    /// The template with parallax gradient `gamma`: a point at offset o (native
+    /// pixels, at the annotated angle) from the reference point is taken to stand
+    /// γ·o × the camera height above it, so off the optical axis it appears displaced
+    /// by (p − c)·γ·o from the principal point c (taken as the image centre).
+    /// Learnt from unlabeled images by [`crate::fit_parallax`]; 0 = a flat object.
+    pub fn with_parallax(self, gamma: [f64; 2]) -> Self {
+        Self { parallax: gamma, ..self }
+    }
+
+    /// The parallax at level `k` for the reference point at level coordinates (u, v).
+    pub(crate) fn parallax_at(&self, k: usize, u: f64, v: f64) -> crate::score::Parallax {
+        let scale = 0.5f64.powi(k as i32);
+        let centre = (0.5 * f64::from(self.native_size.0) * scale, 0.5 * f64::from(self.native_size.1) * scale);
+        crate::score::Parallax {
+            from_centre: ((u - centre.0) as f32, (v - centre.1) as f32),
+            gamma: self.parallax.map(|g| (g / scale) as f32),
+        }
     }
 
     /// The points of level `k`.

@@ -234,6 +234,22 @@ pub fn predict(
     Ok(())
 }
 
+/// Re-fits a model's alignment parallax on a data set's unlabeled images (after a
+/// camera move, say) and rewrites its config.json atomically.
+pub fn calibrate(model: &Path, dataset: &Path, images: usize) -> Result<()> {
+    let mut checkpoint = pr3_net::checkpoint::read_checkpoint(model).context("cannot load the model")?;
+    let Some(align) = checkpoint.align else {
+        bail!("{}: this model does not align a template (trained with --no-align)", model.display());
+    };
+    let dataset = Dataset::load(dataset).context("cannot load the data set")?;
+    let template = pr3_net::Estimator::load(model, tch::Device::Cpu).context("cannot load the model")?;
+    let template = template.template().expect("the model aligns");
+    let (align, _) = pr3_train::calibrate::calibrate_parallax(&dataset, template, &align, images)?;
+    checkpoint.align = Some(align);
+    pr3_net::checkpoint::write_config(model, &checkpoint).context("cannot rewrite the model config")?;
+    Ok(())
+}
+
 pub fn synth(
     dataset: &Path,
     out: &Path,

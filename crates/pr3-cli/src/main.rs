@@ -126,6 +126,17 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
+    /// Re-fit a model's alignment parallax on a data set's unlabeled images.
+    Calibrate {
+        #[arg(long)]
+        model: PathBuf,
+        /// Data set folder whose unlabeled/ images are used.
+        #[arg(long)]
+        dataset: PathBuf,
+        /// Unlabeled images to use at most (spread over the set).
+        #[arg(long, default_value_t = 40)]
+        images: usize,
+    },
     /// Measure synthesis samples/s and inference GFLOP/s against matrix-multiply GFLOP/s.
     Bench(bench::BenchArgs),
 }
@@ -143,6 +154,7 @@ fn main() -> ExitCode {
         Command::Synth { dataset, out, n, preset, synthesis, seed } => {
             commands::synth(&dataset, &out, n, preset, synthesis, seed)
         }
+        Command::Calibrate { model, dataset, images } => commands::calibrate(&model, &dataset, images),
         Command::Bench(args) => bench::run(args),
     };
     match result {

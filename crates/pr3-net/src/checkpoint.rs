@@ -48,11 +48,19 @@ impl Checkpoint {
 
 /// Writes `config.json` and `model.safetensors` into `dir` (which must exist).
 pub fn save_checkpoint(dir: &Path, checkpoint: &Checkpoint, vs: &nn::VarStore) -> Result<(), NetError> {
-    let config_path = dir.join(CONFIG_FILE);
-    let json = serde_json::to_string_pretty(checkpoint).expect("config serialises");
-    std::fs::write(&config_path, json).map_err(|source| NetError::Io { path: config_path, source })?;
+    write_config(dir, checkpoint)?;
     vs.save(dir.join(WEIGHTS_FILE))?;
     Ok(())
+}
+
+/// Writes `config.json` of `dir` through a temporary file and a rename, so a reader
+/// never sees half a config.
+pub fn write_config(dir: &Path, checkpoint: &Checkpoint) -> Result<(), NetError> {
+    let path = dir.join(CONFIG_FILE);
+    let tmp = dir.join(format!("{CONFIG_FILE}.partial"));
+    let json = serde_json::to_string_pretty(checkpoint).expect("config serialises");
+    std::fs::write(&tmp, json).map_err(|source| NetError::Io { path: tmp.clone(), source })?;
+    std::fs::rename(&tmp, &path).map_err(|source| NetError::Io { path, source })
 }
 
 /// Reads `config.json` of a model folder.

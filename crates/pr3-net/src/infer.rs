@@ -39,7 +39,8 @@ impl Estimator {
         let (checkpoint, vs, net) = load_checkpoint(dir, device)?;
         let aligner = match checkpoint.align {
             Some(cfg) => {
-                Some((Template::load(&dir.join(TEMPLATE_DIR), checkpoint.net.symmetry_order, cfg.features)?, cfg))
+                let template = Template::load(&dir.join(TEMPLATE_DIR), checkpoint.net.symmetry_order, cfg.features)?;
+                Some((template.with_parallax(cfg.parallax), cfg))
             }
             None => None,
         };
@@ -50,6 +51,11 @@ impl Estimator {
     pub fn without_alignment(mut self) -> Self {
         self.aligner = None;
         self
+    }
+
+    /// The template aligned after the network, if any.
+    pub fn template(&self) -> Option<&Template> {
+        self.aligner.as_ref().map(|(t, _)| t)
     }
 
     /// Whether template alignment runs after the network.

@@ -64,6 +64,8 @@ pub struct TrainConfig {
     pub heatmap_loss_scale: f64,
     /// Template alignment at inference (`None`: the network's pose alone).
     pub align: Option<AlignConfig>,
+    /// Unlabeled images the alignment's parallax is fitted on (0: none, flat).
+    pub parallax_images: usize,
     pub seed: u64,
     /// Synthesis worker threads.
     pub workers: usize,
@@ -151,6 +153,7 @@ impl TrainConfig {
             heatmap_positive_weight: 10.0,
             heatmap_loss_scale: 1000.0,
             align: Some(AlignConfig::default()),
+            parallax_images: 40,
             seed,
             workers: 1,
         }
@@ -187,6 +190,7 @@ impl TrainConfig {
             heatmap_loss_scale: 1.0,
             // The paper has no alignment step.
             align: None,
+            parallax_images: 0,
             seed,
             workers: 2,
         }

@@ -4,6 +4,7 @@
 //! so the CLI and the training service share it.
 
 pub mod batch;
+pub mod calibrate;
 pub mod config;
 pub mod error;
 pub mod evaluate;

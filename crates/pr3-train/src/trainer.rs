@@ -2,11 +2,13 @@
 //! the atomic write of the model folder.
 
 use crate::batch::Batch;
+use crate::calibrate::{calibrate_parallax, template_for};
 use crate::config::TrainConfig;
 use crate::finetune::{finetune, load_unlabeled};
 use crate::progress::EpochProgress;
 use crate::schedule::learning_rate;
 use crate::TrainError;
+use pr3_align::ParallaxFit;
 use pr3_net::checkpoint::{save_checkpoint, Checkpoint, TEMPLATE_DIR, TEMPLATE_FILES};
 use pr3_net::decode::keypoint_geometry;
 use pr3_net::infer::estimate_input_frame;
@@ -44,6 +46,8 @@ pub struct TrainReport {
     pub last_finetune_loss: Option<f64>,
     /// σ of the adaptive weighted loss at the end (pose, foreground, keypoints).
     pub awl_sigmas: Vec<f64>,
+    /// The template's parallax fit on the unlabeled images, when the model aligns.
+    pub parallax: Option<ParallaxFit>,
     pub config: TrainConfig,
 }
 
@@ -107,6 +111,8 @@ pub fn train(dataset: &Dataset, cfg: &TrainConfig, device: Device, out: &Path) -
     }
     let synth = Arc::new(Synthesizer::new(dataset, cfg.synthesis.clone(), cfg.seed));
     let net_cfg = net_config_for(cfg, &synth, dataset.meta.symmetry_order)?;
+    // Built before training so that a view that cannot be aligned fails at once.
+    let template = cfg.align.as_ref().map(|a| template_for(dataset, a)).transpose()?;
     // Fail on unreadable unlabeled images now, not after the supervised stage.
     let unlabeled = if cfg.ssf && cfg.finetune_epochs > 0 { load_unlabeled(dataset, &net_cfg)? } else { vec![] };
     if cfg.ssf && cfg.finetune_epochs > 0 && unlabeled.is_empty() {
@@ -169,8 +175,16 @@ pub fn train(dataset: &Dataset, cfg: &TrainConfig, device: Device, out: &Path) -
         "validation ({} synthetic samples): APE {:.2} px, AAE {:.2} deg, SR {:.1} %",
         validation.n, validation.ape, validation.aae, validation.sr
     );
+    let (align, parallax) = match (&cfg.align, &template) {
+        (Some(a), Some(t)) => {
+            let (a, fit) = calibrate_parallax(dataset, t, a, cfg.parallax_images)?;
+            (Some(a), fit)
+        }
+        _ => (None, None),
+    };
     let report = TrainReport {
         validation,
+        parallax,
         wall_time_s: started.elapsed().as_secs_f64(),
         supervised_s,
         finetune_s,
@@ -183,7 +197,7 @@ pub fn train(dataset: &Dataset, cfg: &TrainConfig, device: Device, out: &Path) -
         config: cfg.clone(),
     };
     let checkpoint =
-        Checkpoint { align: cfg.align, ..Checkpoint::new(net_cfg, dataset.meta.name.clone(), dataset.native_size()) };
+        Checkpoint { align, ..Checkpoint::new(net_cfg, dataset.meta.name.clone(), dataset.native_size()) };
     write_model_dir(out, &checkpoint, &vs, &report, &dataset.root.join("annotated"))?;
     Ok(report)
 }

@@ -1,0 +1,107 @@
+//! Learning the parallax gradient γ of [`Template::with_parallax`] from unlabeled
+//! images: the γ under which the template fits them best.
+//!
+//! No labels are needed. Each image is aligned once without parallax (the whole
+//! image searched), images where that fit is poor are dropped, and then γ is moved
+//! to the peak of the mean ZNCC of a local
+//! re-alignment of every kept image. A wrong γ bends the template against what the
+//! camera sees, so the score peaks at the object's real height profile, and with it
+//! the angle bias off the optical axis disappears.
+
+use crate::search::{align, AlignConfig, AngleSearch};
+use crate::template::Template;
+use image::RgbImage;
+use pr3_types::ImagePose;
+use serde::{Deserialize, Serialize};
+
+/// Images whose first alignment scores below this are not used: the object may be
+/// hidden or the match wrong.
+const MIN_SCORE: f64 = 0.5;
+/// The γ grid: ±GRID steps of GRID_STEP per native pixel on each axis. 6e-4 is a
+/// height change of 0.6 × the camera height per 1000 px of object, far beyond any
+/// object that fits the view.
+const GRID: i32 = 3;
+const GRID_STEP: f64 = 1.5e-4;
+
+/// What [`fit_parallax`] found.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ParallaxFit {
+    pub gamma: [f64; 2],
+    /// Images used (first alignment score ≥ 0.5) of those given.
+    pub used: usize,
+    pub given: usize,
+    /// Mean ZNCC of the used images at γ = 0 and at the fitted γ.
+    pub score_flat: f64,
+    pub score_fitted: f64,
+}
+
+/// Fits γ for `template` (whose own γ is ignored) on `images`; `progress` is called
+/// with (work done, work total).
+pub fn fit_parallax(
+    template: &Template,
+    images: &[RgbImage],
+    cfg: &AlignConfig,
+    mut progress: impl FnMut(usize, usize),
+) -> ParallaxFit {
+    let flat = template.clone().with_parallax([0.0; 2]);
+    let whole = AlignConfig { search_radius_px: f64::from(flat.native_size.0.max(flat.native_size.1)), ..*cfg };
+    let centre = ImagePose::new(0.5 * f64::from(flat.native_size.0), 0.5 * f64::from(flat.native_size.1), 0.0);
+    let mut starts = Vec::new();
+    for (i, image) in images.iter().enumerate() {
+        let found = align(&flat, image, &centre, &whole);
+        if found.score >= MIN_SCORE {
+            starts.push((image, found.pose));
+        }
+        progress(i + 1, images.len());
+    }
+    let local = AlignConfig {
+        search_radius_px: 24.0,
+        angles: AngleSearch::Around { half_range_deg: 8.0 },
+        candidates: 3,
+        global_below: None,
+        ..*cfg
+    };
+    let mean_score = |gamma: [f64; 2]| {
+        let t = flat.clone().with_parallax(gamma);
+        let total: f64 = starts.iter().map(|(image, pose)| align(&t, image, pose, &local).score).sum();
+        total / starts.len().max(1) as f64
+    };
+    if starts.is_empty() {
+        return ParallaxFit { gamma: [0.0; 2], used: 0, given: images.len(), score_flat: 0.0, score_fitted: 0.0 };
+    }
+    // Scores on a grid, then the vertex of the least-squares quadratic through
+    // them: one image's score jumps with its discrete search steps, the surface over
+    // all of them does not.
+    let steps: Vec<f64> = (-GRID..=GRID).map(|i| f64::from(i) * GRID_STEP).collect();
+    let mut samples = Vec::with_capacity(steps.len() * steps.len());
+    for &gy in &steps {
+        for &gx in &steps {
+            samples.push(([gx, gy], mean_score([gx, gy])));
+        }
+    }
+    let score_flat = samples.iter().find(|(g, _)| *g == [0.0, 0.0]).map(|s| s.1).expect("the grid holds 0");
+    let limit = f64::from(GRID) * GRID_STEP;
+    let best_sample = samples.iter().max_by(|a, b| a.1.total_cmp(&b.1)).expect("grid is not empty").0;
+    let gamma = quadratic_peak(&samples)
+        .filter(|g| g.iter().all(|x| x.abs() <= limit))
+        .unwrap_or(best_sample);
+    let best = mean_score(gamma);
+    ParallaxFit { gamma, used: starts.len(), given: images.len(), score_flat, score_fitted: best }
+}
+
+/// The maximum of the least-squares quadratic a + b·x + c·y + d·x² + e·xy + f·y²
+/// through `samples`, if it is concave.
+fn quadratic_peak(samples: &[([f64; 2], f64)]) -> Option<[f64; 2]> {
+    use nalgebra::{DMatrix, DVector, Matrix2, Vector2};
+    let rows: Vec<f64> = samples.iter().flat_map(|([x, y], _)| [1.0, *x, *y, x * x, x * y, y * y]).collect();
+    let a = DMatrix::from_row_slice(samples.len(), 6, &rows);
+    let b = DVector::from_iterator(samples.len(), samples.iter().map(|s| s.1));
+    let coef = a.svd(true, true).solve(&b, 1e-12).ok()?;
+    let hessian = Matrix2::new(2.0 * coef[3], coef[4], coef[4], 2.0 * coef[5]);
+    // Concave: negative definite Hessian.
+    if hessian[(0, 0)] >= 0.0 || hessian.determinant() <= 0.0 {
+        return None;
+    }
+    let peak = hessian.lu().solve(&-Vector2::new(coef[1], coef[2]))?;
+    Some([peak[0], peak[1]])
+}

@@ -1,0 +1,56 @@
+//! Calibrating the template alignment on the unlabeled images: the parallax
+//! gradient of the object (see `pr3_align::fit_parallax`).
+
+use crate::TrainError;
+use pr3_align::{fit_parallax, AlignConfig, ParallaxFit, Template};
+use pr3_synth::dataset::read_image;
+use pr3_synth::Dataset;
+use std::io::IsTerminal;
+use std::time::Instant;
+
+/// The data set's annotated view as a template; fails before any training when it
+/// cannot be aligned (an object too small, say).
+pub fn template_for(dataset: &Dataset, cfg: &AlignConfig) -> Result<Template, TrainError> {
+    Template::new(
+        &dataset.image.to_rgb8(),
+        &dataset.mask,
+        dataset.annotated_pose(),
+        dataset.meta.symmetry_order,
+        cfg.features,
+    )
+    .map_err(|what| TrainError::Invalid(format!("{}: {what}", dataset.root.join("annotated/mask.png").display())))
+}
+
+/// Fits the parallax on up to `max_images` unlabeled images, spread over the set,
+/// and returns `cfg` with it. Prints a line per tenth of the work.
+pub fn calibrate_parallax(
+    dataset: &Dataset,
+    template: &Template,
+    cfg: &AlignConfig,
+    max_images: usize,
+) -> Result<(AlignConfig, Option<ParallaxFit>), TrainError> {
+    let paths = &dataset.unlabeled;
+    if paths.is_empty() || max_images == 0 {
+        return Ok((*cfg, None));
+    }
+    let stride = paths.len().div_ceil(max_images);
+    let images = paths.iter().step_by(stride).map(|p| Ok(read_image(p)?.to_rgb8())).collect::<Result<Vec<_>, TrainError>>()?;
+    let started = Instant::now();
+    let lines = !std::io::stderr().is_terminal();
+    let fit = fit_parallax(template, &images, cfg, |done, total| {
+        if (lines && done % (total / 10).max(1) == 0) || (!lines && done == total) {
+            eprintln!("parallax: first alignment {done}/{total} unlabeled images");
+        }
+    });
+    eprintln!(
+        "parallax: gamma ({:.2e}, {:.2e}) per px from {}/{} images, mean ZNCC {:.4} -> {:.4}, {:.0} s",
+        fit.gamma[0],
+        fit.gamma[1],
+        fit.used,
+        fit.given,
+        fit.score_flat,
+        fit.score_fitted,
+        started.elapsed().as_secs_f64()
+    );
+    Ok((AlignConfig { parallax: fit.gamma, ..*cfg }, Some(fit)))
+}
