@@ -9,7 +9,7 @@
 //! the angle bias off the optical axis disappears.
 
 use crate::search::{align, AlignConfig, AngleSearch};
-use crate::template::Template;
+use crate::template::{ParallaxModel, Template};
 use image::RgbImage;
 use pr3_types::ImagePose;
 use serde::{Deserialize, Serialize};
@@ -22,15 +22,19 @@ const MIN_SCORE: f64 = 0.5;
 /// object that fits the view.
 const GRID: i32 = 3;
 const GRID_STEP: f64 = 1.5e-4;
+/// The ring height grid: ±RING_GRID steps of RING_STEP (fractions of the camera
+/// height; the platform lies below the reference point, so mostly negative).
+const RING_GRID: i32 = 4;
+const RING_STEP: f64 = 0.02;
 
 /// What [`fit_parallax`] found.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ParallaxFit {
-    pub gamma: [f64; 2],
+    pub model: ParallaxModel,
     /// Images used (first alignment score ≥ 0.5) of those given.
     pub used: usize,
     pub given: usize,
-    /// Mean ZNCC of the used images at γ = 0 and at the fitted γ.
+    /// Mean ZNCC of the used images with a flat template and with the fitted model.
     pub score_flat: f64,
     pub score_fitted: f64,
 }
@@ -43,7 +47,7 @@ pub fn fit_parallax(
     cfg: &AlignConfig,
     mut progress: impl FnMut(usize, usize),
 ) -> ParallaxFit {
-    let flat = template.clone().with_parallax([0.0; 2]);
+    let flat = template.clone().with_parallax(ParallaxModel::default());
     let whole = AlignConfig { search_radius_px: f64::from(flat.native_size.0.max(flat.native_size.1)), ..*cfg };
     let centre = ImagePose::new(0.5 * f64::from(flat.native_size.0), 0.5 * f64::from(flat.native_size.1), 0.0);
     let mut starts = Vec::new();
@@ -61,32 +65,53 @@ pub fn fit_parallax(
         global_below: None,
         ..*cfg
     };
-    let mean_score = |gamma: [f64; 2]| {
-        let t = flat.clone().with_parallax(gamma);
-        let total: f64 = starts.iter().map(|(image, pose)| align(&t, image, pose, &local).score).sum();
+    let mean_score = |t: &Template| {
+        let total: f64 = starts.iter().map(|(image, pose)| align(t, image, pose, &local).score).sum();
         total / starts.len().max(1) as f64
     };
     if starts.is_empty() {
-        return ParallaxFit { gamma: [0.0; 2], used: 0, given: images.len(), score_flat: 0.0, score_fitted: 0.0 };
+        let model = ParallaxModel::default();
+        return ParallaxFit { model, used: 0, given: images.len(), score_flat: 0.0, score_fitted: 0.0 };
     }
-    // Scores on a grid, then the vertex of the least-squares quadratic through
-    // them: one image's score jumps with its discrete search steps, the surface over
-    // all of them does not.
+    let score_flat = mean_score(&flat);
+    // γ from the object's own points: the ring lies on the platform, whose height
+    // a gradient over the object cannot describe.
+    let interior = flat.interior_only();
     let steps: Vec<f64> = (-GRID..=GRID).map(|i| f64::from(i) * GRID_STEP).collect();
     let mut samples = Vec::with_capacity(steps.len() * steps.len());
     for &gy in &steps {
         for &gx in &steps {
-            samples.push(([gx, gy], mean_score([gx, gy])));
+            let model = ParallaxModel { gamma: [gx, gy], ring: 0.0 };
+            samples.push(([gx, gy], mean_score(&interior.clone().with_parallax(model))));
         }
     }
-    let score_flat = samples.iter().find(|(g, _)| *g == [0.0, 0.0]).map(|s| s.1).expect("the grid holds 0");
+    // The vertex of the least-squares quadratic through the grid: one image's score
+    // jumps with its discrete search steps, the surface over all of them does not.
     let limit = f64::from(GRID) * GRID_STEP;
     let best_sample = samples.iter().max_by(|a, b| a.1.total_cmp(&b.1)).expect("grid is not empty").0;
-    let gamma = quadratic_peak(&samples)
-        .filter(|g| g.iter().all(|x| x.abs() <= limit))
-        .unwrap_or(best_sample);
-    let best = mean_score(gamma);
-    ParallaxFit { gamma, used: starts.len(), given: images.len(), score_flat, score_fitted: best }
+    let gamma = quadratic_peak(&samples).filter(|g| g.iter().all(|x| x.abs() <= limit)).unwrap_or(best_sample);
+    // Then the ring's height, with γ fixed, on the whole template.
+    let rings: Vec<(f64, f64)> = (-RING_GRID..=RING_GRID)
+        .map(|i| {
+            let ring = f64::from(i) * RING_STEP;
+            (ring, mean_score(&flat.clone().with_parallax(ParallaxModel { gamma, ring })))
+        })
+        .collect();
+    let best_ring = rings.iter().max_by(|a, b| a.1.total_cmp(&b.1)).expect("grid is not empty").0;
+    let ring = parabola_peak(&rings).filter(|r| r.abs() <= f64::from(RING_GRID) * RING_STEP).unwrap_or(best_ring);
+    let model = ParallaxModel { gamma, ring };
+    let score_fitted = mean_score(&flat.with_parallax(model));
+    ParallaxFit { model, used: starts.len(), given: images.len(), score_flat, score_fitted }
+}
+
+/// The maximum of the least-squares parabola through `samples`, if it is concave.
+fn parabola_peak(samples: &[(f64, f64)]) -> Option<f64> {
+    use nalgebra::{DMatrix, DVector};
+    let rows: Vec<f64> = samples.iter().flat_map(|(x, _)| [1.0, *x, x * x]).collect();
+    let a = DMatrix::from_row_slice(samples.len(), 3, &rows);
+    let b = DVector::from_iterator(samples.len(), samples.iter().map(|s| s.1));
+    let coef = a.svd(true, true).solve(&b, 1e-12).ok()?;
+    (coef[2] < 0.0).then(|| -coef[1] / (2.0 * coef[2]))
 }
 
 /// The maximum of the least-squares quadratic a + b·x + c·y + d·x² + e·xy + f·y²

@@ -133,7 +133,13 @@ pub struct Pyramid {
 impl Pyramid {
     /// Builds levels `first..=last`; `alpha` (a mask, the image's size) becomes
     /// channel 3.
-    pub fn new(image: &RgbImage, alpha: Option<&image::GrayImage>, features: Features, first: usize, last: usize) -> Self {
+    pub fn new(
+        image: &RgbImage,
+        alpha: Option<&image::GrayImage>,
+        features: Features,
+        first: usize,
+        last: usize,
+    ) -> Self {
         let mut levels = vec![Plane::from_rgb(image, alpha, 1 << first)];
         for _ in first..last {
             let next = levels.last().expect("at least the first level").half();

@@ -6,7 +6,7 @@
 //! with contrast, in [-1, 1].
 
 use crate::pyramid::Plane;
-use crate::template::TemplateLevel;
+use crate::template::{TemplateLevel, TemplatePoint};
 
 #[derive(Default)]
 struct Sums {
@@ -53,12 +53,14 @@ pub(crate) struct Parallax {
     pub from_centre: (f32, f32),
     /// γ at this level (per level pixel).
     pub gamma: [f32; 2],
+    /// Height of the ring points (the platform around the object).
+    pub ring: f32,
 }
 
 impl Parallax {
     #[inline]
-    fn displacement(&self, dx: f32, dy: f32) -> (f32, f32) {
-        let h = self.gamma[0] * dx + self.gamma[1] * dy;
+    fn displacement(&self, p: &TemplatePoint) -> (f32, f32) {
+        let h = if p.ring { self.ring } else { self.gamma[0] * p.dx + self.gamma[1] * p.dy };
         (self.from_centre.0 * h, self.from_centre.1 * h)
     }
 }
@@ -84,7 +86,7 @@ impl LatticeOffsets {
             .map(|p| {
                 // A lattice position sits at a pixel centre, so the sample lies in
                 // pixel x + round(offset).
-                let (px, py) = parallax.displacement(p.dx, p.dy);
+                let (px, py) = parallax.displacement(p);
                 let ox = c * p.dx + s * p.dy + px;
                 let oy = -s * p.dx + c * p.dy + py;
                 ((ox + 0.5).floor() as isize, (oy + 0.5).floor() as isize)
@@ -132,7 +134,7 @@ pub(crate) fn score_continuous(
     let (s, c, u, v) = (s as f32, c as f32, u as f32, v as f32);
     let mut sums = Sums::default();
     for p in &level.points {
-        let (px, py) = parallax.displacement(p.dx, p.dy);
+        let (px, py) = parallax.displacement(p);
         let x = u + c * p.dx + s * p.dy + px;
         let y = v - s * p.dx + c * p.dy + py;
         sums.add(&p.value, &plane.bilinear(x, y));

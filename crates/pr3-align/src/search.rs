@@ -2,7 +2,7 @@
 
 use crate::pyramid::{Features, Plane, Pyramid};
 use crate::score::{score_continuous, score_lattice, LatticeOffsets};
-use crate::template::Template;
+use crate::template::{ParallaxModel, Template};
 use image::RgbImage;
 use pr3_types::{angle_error_deg, ImagePose};
 use serde::{Deserialize, Serialize};
@@ -33,10 +33,10 @@ pub struct AlignConfig {
     /// looked at something else (a distractor, a shadow). `None`: the window only.
     #[serde(default = "default_global_below")]
     pub global_below: Option<f64>,
-    /// The template's parallax gradient γ (see `Template::with_parallax`), learnt
-    /// from the unlabeled images when the model is trained.
+    /// The template's parallax (see `Template::with_parallax`), learnt from the
+    /// unlabeled images when the model is trained.
     #[serde(default)]
-    pub parallax: [f64; 2],
+    pub parallax: ParallaxModel,
 }
 
 fn default_global_below() -> Option<f64> {
@@ -51,7 +51,7 @@ impl Default for AlignConfig {
             candidates: 8,
             features: Features::default(),
             global_below: default_global_below(),
-            parallax: [0.0; 2],
+            parallax: ParallaxModel::default(),
         }
     }
 }

@@ -4,7 +4,7 @@ use crate::pyramid::{Features, Plane, Pyramid};
 use crate::AlignError;
 use image::{GrayImage, RgbImage};
 use pr3_types::ImagePose;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// The coarsest level shows the object at least this many pixels across: fewer and
@@ -23,6 +23,8 @@ pub struct TemplatePoint {
     pub dx: f32,
     pub dy: f32,
     pub value: [f32; 3],
+    /// A point of the ring just outside the mask (the platform), not of the object.
+    pub ring: bool,
 }
 
 /// The points of one pyramid level.
@@ -46,12 +48,24 @@ pub struct Template {
     pub symmetry_order: u32,
     pub native_size: (u32, u32),
     pub features: Features,
-    /// Parallax gradient γ (per native pixel, template frame): see [`Template::with_parallax`].
-    pub parallax: [f64; 2],
+    /// See [`Template::with_parallax`].
+    pub parallax: ParallaxModel,
     /// Levels searched: `coarsest` down to `finest` (scale 1/2^k).
     pub coarsest: usize,
     pub finest: usize,
     levels: Vec<TemplateLevel>,
+    /// The same levels without the ring points, normalised on their own.
+    interior: Vec<TemplateLevel>,
+}
+
+/// How high the template's points stand, as fractions of the camera height above
+/// the reference point: γ·o for a point of the object at offset o (native pixels,
+/// at the annotated angle), `ring` for the platform just around it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ParallaxModel {
+    /// Per native pixel, in the template's frame (it turns with the object).
+    pub gamma: [f64; 2],
+    pub ring: f64,
 }
 
 #[derive(Deserialize)]
@@ -88,22 +102,27 @@ impl Template {
         }
         let finest = coarsest.min(1);
         let pyramid = Pyramid::new(image, Some(mask), features, 0, coarsest);
-        let levels = (0..=coarsest)
-            .map(|k| {
-                let scale = 0.5f64.powi(k as i32);
-                level_points(pyramid.level(k), (pose.u * scale, pose.v * scale))
-            })
-            .collect::<Option<Vec<_>>>()
-            .ok_or("the object leaves fewer than 8 sample points, or no contrast in any colour channel, at some pyramid level")?;
+        let build = |ring: bool| {
+            (0..=coarsest)
+                .map(|k| {
+                    let scale = 0.5f64.powi(k as i32);
+                    level_points(pyramid.level(k), (pose.u * scale, pose.v * scale), ring)
+                })
+                .collect::<Option<Vec<_>>>()
+                .ok_or("the object leaves fewer than 8 sample points, or no contrast in any colour channel, at some pyramid level")
+        };
+        let levels = build(true)?;
+        let interior = build(false)?;
         Ok(Self {
             pose,
             symmetry_order: symmetry_order.max(1),
             native_size: image.dimensions(),
             features,
-            parallax: [0.0; 2],
+            parallax: ParallaxModel::default(),
             coarsest,
             finest,
             levels,
+            interior,
         })
     }
 
@@ -128,13 +147,17 @@ impl Template {
             .map_err(|what| AlignError::Invalid { path: dir.join("mask.png"), what })
     }
 
-    /// The template with parallax gradient `gamma`: a point at offset o (native
-    /// pixels, at the annotated angle) from the reference point is taken to stand
-    /// γ·o × the camera height above it, so off the optical axis it appears displaced
-    /// by (p − c)·γ·o from the principal point c (taken as the image centre).
-    /// Learnt from unlabeled images by [`crate::fit_parallax`]; 0 = a flat object.
-    pub fn with_parallax(self, gamma: [f64; 2]) -> Self {
-        Self { parallax: gamma, ..self }
+    /// The template with a parallax model: a point standing h × the camera height
+    /// above the reference point appears displaced by (p − c)·h off the optical
+    /// axis, away from the principal point c (taken as the image centre). Learnt
+    /// from unlabeled images by [`crate::fit_parallax`]; zero = a flat object.
+    pub fn with_parallax(self, parallax: ParallaxModel) -> Self {
+        Self { parallax, ..self }
+    }
+
+    /// The template without its ring points (the object's own pixels only).
+    pub fn interior_only(&self) -> Self {
+        Self { levels: self.interior.clone(), ..self.clone() }
     }
 
     /// The parallax at level `k` for the reference point at level coordinates (u, v).
@@ -143,7 +166,8 @@ impl Template {
         let centre = (0.5 * f64::from(self.native_size.0) * scale, 0.5 * f64::from(self.native_size.1) * scale);
         crate::score::Parallax {
             from_centre: ((u - centre.0) as f32, (v - centre.1) as f32),
-            gamma: self.parallax.map(|g| (g / scale) as f32),
+            gamma: self.parallax.gamma.map(|g| (g / scale) as f32),
+            ring: self.parallax.ring as f32,
         }
     }
 
@@ -164,7 +188,7 @@ fn mask_extent(mask: &GrayImage) -> Option<f64> {
     (x0 != u32::MAX).then(|| f64::from((x1 - x0 + 1).max(y1 - y0 + 1)))
 }
 
-fn level_points(plane: &Plane, reference: (f64, f64)) -> Option<TemplateLevel> {
+fn level_points(plane: &Plane, reference: (f64, f64), with_ring: bool) -> Option<TemplateLevel> {
     let (w, h) = (plane.width, plane.height);
     let coverage = |x: usize, y: usize| plane.data[y * w + x][3];
     let in_ring = |x: usize, y: usize| {
@@ -180,25 +204,33 @@ fn level_points(plane: &Plane, reference: (f64, f64)) -> Option<TemplateLevel> {
                 })
             })
     };
-    let selected: Vec<(usize, usize)> = (0..h)
+    let selected: Vec<(usize, usize, bool)> = (0..h)
         .flat_map(|y| (0..w).map(move |x| (x, y)))
-        .filter(|&(x, y)| coverage(x, y) >= 0.95 || in_ring(x, y))
+        .filter_map(|(x, y)| {
+            if coverage(x, y) >= 0.95 {
+                Some((x, y, false))
+            } else if with_ring && in_ring(x, y) {
+                Some((x, y, true))
+            } else {
+                None
+            }
+        })
         .collect();
     if selected.len() < 8 {
         return None;
     }
     // A regular sub-grid keeps the points spread over the whole object.
     let stride = ((selected.len() as f64 / MAX_POINTS as f64).sqrt().ceil() as usize).max(1);
-    let kept: Vec<_> = selected.into_iter().filter(|&(x, y)| x % stride == 0 && y % stride == 0).collect();
+    let kept: Vec<_> = selected.into_iter().filter(|&(x, y, _)| x % stride == 0 && y % stride == 0).collect();
     let n = kept.len() as f32;
     let mut mean = [0.0f32; 3];
-    for &(x, y) in &kept {
+    for &(x, y, _) in &kept {
         for (c, m) in mean.iter_mut().enumerate() {
             *m += plane.data[y * w + x][c] / n;
         }
     }
     let mut norm = [0.0f32; 3];
-    for &(x, y) in &kept {
+    for &(x, y, _) in &kept {
         for c in 0..3 {
             norm[c] += (plane.data[y * w + x][c] - mean[c]).powi(2);
         }
@@ -207,13 +239,14 @@ fn level_points(plane: &Plane, reference: (f64, f64)) -> Option<TemplateLevel> {
     let channel_weights = norm.map(|s| if (s / n).sqrt() > 2e-3 { 1.0 } else { 0.0 });
     let points: Vec<TemplatePoint> = kept
         .iter()
-        .map(|&(x, y)| {
+        .map(|&(x, y, ring)| {
             let p = plane.data[y * w + x];
             let value = std::array::from_fn(|c| if norm[c] > 0.0 { (p[c] - mean[c]) / norm[c].sqrt() } else { 0.0 });
             TemplatePoint {
                 dx: (x as f64 + 0.5 - reference.0) as f32,
                 dy: (y as f64 + 0.5 - reference.1) as f32,
                 value,
+                ring,
             }
         })
         .collect();

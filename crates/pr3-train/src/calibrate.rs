@@ -34,7 +34,8 @@ pub fn calibrate_parallax(
         return Ok((*cfg, None));
     }
     let stride = paths.len().div_ceil(max_images);
-    let images = paths.iter().step_by(stride).map(|p| Ok(read_image(p)?.to_rgb8())).collect::<Result<Vec<_>, TrainError>>()?;
+    let images =
+        paths.iter().step_by(stride).map(|p| Ok(read_image(p)?.to_rgb8())).collect::<Result<Vec<_>, TrainError>>()?;
     let started = Instant::now();
     let lines = !std::io::stderr().is_terminal();
     let fit = fit_parallax(template, &images, cfg, |done, total| {
@@ -43,14 +44,15 @@ pub fn calibrate_parallax(
         }
     });
     eprintln!(
-        "parallax: gamma ({:.2e}, {:.2e}) per px from {}/{} images, mean ZNCC {:.4} -> {:.4}, {:.0} s",
-        fit.gamma[0],
-        fit.gamma[1],
+        "parallax: gamma ({:.2e}, {:.2e}) per px, ring {:.3}, from {}/{} images, mean ZNCC {:.4} -> {:.4}, {:.0} s",
+        fit.model.gamma[0],
+        fit.model.gamma[1],
+        fit.model.ring,
         fit.used,
         fit.given,
         fit.score_flat,
         fit.score_fitted,
         started.elapsed().as_secs_f64()
     );
-    Ok((AlignConfig { parallax: fit.gamma, ..*cfg }, Some(fit)))
+    Ok((AlignConfig { parallax: fit.model, ..*cfg }, Some(fit)))
 }

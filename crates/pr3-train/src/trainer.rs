@@ -196,8 +196,7 @@ pub fn train(dataset: &Dataset, cfg: &TrainConfig, device: Device, out: &Path) -
         awl_sigmas: awl.sigmas(),
         config: cfg.clone(),
     };
-    let checkpoint =
-        Checkpoint { align, ..Checkpoint::new(net_cfg, dataset.meta.name.clone(), dataset.native_size()) };
+    let checkpoint = Checkpoint { align, ..Checkpoint::new(net_cfg, dataset.meta.name.clone(), dataset.native_size()) };
     write_model_dir(out, &checkpoint, &vs, &report, &dataset.root.join("annotated"))?;
     Ok(report)
 }
