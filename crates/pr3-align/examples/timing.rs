@@ -3,7 +3,7 @@ use pr3_types::ImagePose;
 use std::time::Instant;
 fn main() {
     let a: Vec<String> = std::env::args().collect();
-    let t = Template::load(std::path::Path::new(&a[1]), 1, Features::Opponent).unwrap();
+    let t = Template::load(std::path::Path::new(&a[1]), 1, &AlignConfig::default()).unwrap();
     let root = std::path::Path::new(&a[2]);
     let mut rdr = std::fs::read_to_string(root.join("labels.csv")).unwrap();
     let rows: Vec<(String, f64, f64, f64)> = rdr

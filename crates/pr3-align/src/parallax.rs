@@ -17,11 +17,11 @@ use serde::{Deserialize, Serialize};
 /// Images whose first alignment scores below this are not used: the object may be
 /// hidden or the match wrong.
 const MIN_SCORE: f64 = 0.5;
-/// The γ grid: ±GRID steps of GRID_STEP per native pixel on each axis. 6e-4 is a
-/// height change of 0.6 × the camera height per 1000 px of object, far beyond any
-/// object that fits the view.
+/// The γ grid: ±GRID steps on each axis, a step being a height change of
+/// GRID_HEIGHT_STEP × the camera height across the object's extent (so ±9 %, more
+/// than any object standing in the view of a top camera has).
 const GRID: i32 = 3;
-const GRID_STEP: f64 = 1.5e-4;
+const GRID_HEIGHT_STEP: f64 = 0.03;
 /// The ring height grid: ±RING_GRID steps of RING_STEP (fractions of the camera
 /// height; the platform lies below the reference point, so mostly negative).
 const RING_GRID: i32 = 4;
@@ -77,7 +77,8 @@ pub fn fit_parallax(
     // γ from the object's own points: the ring lies on the platform, whose height
     // a gradient over the object cannot describe.
     let interior = flat.interior_only();
-    let steps: Vec<f64> = (-GRID..=GRID).map(|i| f64::from(i) * GRID_STEP).collect();
+    let grid_step = GRID_HEIGHT_STEP / flat.extent;
+    let steps: Vec<f64> = (-GRID..=GRID).map(|i| f64::from(i) * grid_step).collect();
     let mut samples = Vec::with_capacity(steps.len() * steps.len());
     for &gy in &steps {
         for &gx in &steps {
@@ -87,7 +88,7 @@ pub fn fit_parallax(
     }
     // The vertex of the least-squares quadratic through the grid: one image's score
     // jumps with its discrete search steps, the surface over all of them does not.
-    let limit = f64::from(GRID) * GRID_STEP;
+    let limit = f64::from(GRID) * grid_step;
     let best_sample = samples.iter().max_by(|a, b| a.1.total_cmp(&b.1)).expect("grid is not empty").0;
     let gamma = quadratic_peak(&samples).filter(|g| g.iter().all(|x| x.abs() <= limit)).unwrap_or(best_sample);
     // Then the ring's height, with γ fixed, on the whole template.

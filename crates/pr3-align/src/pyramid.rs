@@ -19,6 +19,9 @@ pub enum Features {
     /// uniformly coloured object the shading pattern otherwise outvotes its shape.
     #[default]
     Opponent,
+    /// The two opponent chromaticities alone: blind to shading and highlights on
+    /// white or grey surfaces, and so to anything of an object without colour.
+    Chroma,
 }
 
 /// Chromaticities of pixels darker than this (of full scale 3) are damped: in
@@ -62,13 +65,15 @@ impl Plane {
 
     /// Converts colour channels 0-2 to `features` in place (channel 3 is kept).
     fn convert(&mut self, features: Features) {
-        if features == Features::Opponent {
-            for p in &mut self.data {
-                let [r, g, b, a] = *p;
-                let s = r + g + b;
-                let d = s.max(DARK);
-                *p = [(r - g) / d, (r + g - 2.0 * b) / d, s / 3.0, a];
-            }
+        if features == Features::Rgb {
+            return;
+        }
+        for p in &mut self.data {
+            let [r, g, b, a] = *p;
+            let s = r + g + b;
+            let d = s.max(DARK);
+            let intensity = if features == Features::Opponent { s / 3.0 } else { 0.0 };
+            *p = [(r - g) / d, (r + g - 2.0 * b) / d, intensity, a];
         }
     }
 

@@ -101,23 +101,43 @@ impl LatticeOffsets {
 
 /// ZNCC with the reference point at the centre of pixel (x, y), nearest sampling.
 pub(crate) fn score_lattice(level: &TemplateLevel, plane: &Plane, offsets: &LatticeOffsets, x: isize, y: isize) -> f32 {
-    let mut sums = Sums::default();
     let inside = x + offsets.min.0 >= 0
         && y + offsets.min.1 >= 0
         && x + offsets.max.0 < plane.width as isize
         && y + offsets.max.1 < plane.height as isize;
-    if inside {
-        // The common case, without per-sample clamping.
-        let base = y * plane.width as isize + x;
-        for (p, &off) in level.points.iter().zip(&offsets.linear) {
-            sums.add(&p.value, &plane.data[(base + off) as usize]);
+    let base = y * plane.width as isize + x;
+    combine(level, |range| {
+        let mut sums = Sums::default();
+        let points = &level.points[range.clone()];
+        if inside {
+            // The common case, without per-sample clamping.
+            for (p, &off) in points.iter().zip(&offsets.linear[range]) {
+                sums.add(&p.value, &plane.data[(base + off) as usize]);
+            }
+        } else {
+            for (p, &(ox, oy)) in points.iter().zip(&offsets.xy[range]) {
+                sums.add(&p.value, plane.clamped(x + ox, y + oy));
+            }
         }
-    } else {
-        for (p, &(ox, oy)) in level.points.iter().zip(&offsets.xy) {
-            sums.add(&p.value, plane.clamped(x + ox, y + oy));
+        sums
+    })
+}
+
+/// The level's score from its sectors' sums: the mean ZNCC of the usable sectors.
+/// Each sector is normalised on its own, so shading that brightens one side of the
+/// object and an occluder over one side disturb that sector's term only. (Dropping
+/// the worst sectors as well was measured: it also drops the one small part that
+/// tells a mug's angle, its handle, and collapses that object.)
+fn combine(level: &TemplateLevel, mut sums_of: impl FnMut(std::ops::Range<usize>) -> Sums) -> f32 {
+    let (mut total, mut usable) = (0.0, 0);
+    for sector in &level.sectors {
+        let sums = sums_of(sector.start..sector.end);
+        if sector.usable {
+            total += sums.zncc(sector.end - sector.start, &sector.channel_weights);
+            usable += 1;
         }
     }
-    sums.zncc(level.points.len(), &level.channel_weights)
+    total / usable.max(1) as f32
 }
 
 /// ZNCC with the reference point at continuous level coordinates (u, v) and the
@@ -132,12 +152,14 @@ pub(crate) fn score_continuous(
 ) -> f32 {
     let (s, c) = delta_deg.to_radians().sin_cos();
     let (s, c, u, v) = (s as f32, c as f32, u as f32, v as f32);
-    let mut sums = Sums::default();
-    for p in &level.points {
-        let (px, py) = parallax.displacement(p);
-        let x = u + c * p.dx + s * p.dy + px;
-        let y = v - s * p.dx + c * p.dy + py;
-        sums.add(&p.value, &plane.bilinear(x, y));
-    }
-    sums.zncc(level.points.len(), &level.channel_weights)
+    combine(level, |range| {
+        let mut sums = Sums::default();
+        for p in &level.points[range] {
+            let (px, py) = parallax.displacement(p);
+            let x = u + c * p.dx + s * p.dy + px;
+            let y = v - s * p.dx + c * p.dy + py;
+            sums.add(&p.value, &plane.bilinear(x, y));
+        }
+        sums
+    })
 }

@@ -28,6 +28,17 @@ pub struct AlignConfig {
     /// The channels compared.
     #[serde(default)]
     pub features: Features,
+    /// Weight of the intensity channel against the two chromaticities (opponent
+    /// features only). Intensity localises edges well but carries the shading and
+    /// highlights that change with the light; on a white mug interior they outvote
+    /// the small handle that alone tells the angle.
+    #[serde(default = "default_intensity_weight")]
+    pub intensity_weight: f64,
+    /// Pie slices around the reference point correlated separately, the score
+    /// being their mean (1 = one plain ZNCC). Levels with too few points for that
+    /// many slices use one.
+    #[serde(default = "default_sectors")]
+    pub sectors: usize,
     /// When the best pose in the window scores below this, the whole image is
     /// searched as well and the better result kept: the network then most likely
     /// looked at something else (a distractor, a shadow). `None`: the window only.
@@ -37,6 +48,14 @@ pub struct AlignConfig {
     /// unlabeled images when the model is trained.
     #[serde(default)]
     pub parallax: ParallaxModel,
+}
+
+fn default_sectors() -> usize {
+    4
+}
+
+fn default_intensity_weight() -> f64 {
+    0.25
 }
 
 fn default_global_below() -> Option<f64> {
@@ -50,6 +69,8 @@ impl Default for AlignConfig {
             angles: AngleSearch::Full,
             candidates: 8,
             features: Features::default(),
+            intensity_weight: default_intensity_weight(),
+            sectors: default_sectors(),
             global_below: default_global_below(),
             parallax: ParallaxModel::default(),
         }

@@ -1,7 +1,7 @@
 //! The template: sample points of the annotated view at each pyramid level.
 
 use crate::pyramid::{Features, Plane, Pyramid};
-use crate::AlignError;
+use crate::{AlignConfig, AlignError};
 use image::{GrayImage, RgbImage};
 use pr3_types::ImagePose;
 use serde::{Deserialize, Serialize};
@@ -15,6 +15,10 @@ const MAX_LEVEL: usize = 5;
 const MAX_POINTS: usize = 3000;
 /// Coarsest angle step: even a tiny object is searched at 10° or finer.
 const MAX_ANGLE_STEP_DEG: f64 = 10.0;
+/// A level is split into sectors only when each gets at least this many points.
+const MIN_SECTOR_POINTS: usize = 40;
+/// Sectors per level at most (see `AlignConfig::sectors`).
+const MAX_SECTORS: usize = 16;
 
 /// One sample point: offset from the reference point in level pixels, at the
 /// annotated angle, and the zero-mean, unit-norm value per colour channel.
@@ -27,13 +31,26 @@ pub struct TemplatePoint {
     pub ring: bool,
 }
 
+/// A pie slice of a level's points around the reference point, correlated on its
+/// own (values zero-mean and unit-norm within the slice).
+#[derive(Clone, Debug)]
+pub struct Sector {
+    /// The points `start..end` of the level.
+    pub start: usize,
+    pub end: usize,
+    /// Per channel: 1 (or the intensity weight) with contrast in the slice, 0 for a
+    /// flat channel, whose correlation would be noise.
+    pub channel_weights: [f32; 3],
+    /// False for a slice without contrast in any channel or with too few points.
+    pub usable: bool,
+}
+
 /// The points of one pyramid level.
 #[derive(Clone, Debug)]
 pub struct TemplateLevel {
+    /// Ordered by sector.
     pub points: Vec<TemplatePoint>,
-    /// 1 for a channel with contrast in the template, 0 for a flat one (its
-    /// correlation would be noise).
-    pub channel_weights: [f32; 3],
+    pub sectors: Vec<Sector>,
     /// Largest point distance from the reference point, level pixels.
     pub radius: f32,
     /// The angle step that moves the farthest point by about one level pixel.
@@ -47,6 +64,8 @@ pub struct Template {
     pub pose: ImagePose,
     pub symmetry_order: u32,
     pub native_size: (u32, u32),
+    /// The larger side of the mask's bounding box, native pixels.
+    pub extent: f64,
     pub features: Features,
     /// See [`Template::with_parallax`].
     pub parallax: ParallaxModel,
@@ -54,7 +73,8 @@ pub struct Template {
     pub coarsest: usize,
     pub finest: usize,
     levels: Vec<TemplateLevel>,
-    /// The same levels without the ring points, normalised on their own.
+    /// The same levels without the ring points and in one sector, normalised on
+    /// their own.
     interior: Vec<TemplateLevel>,
 }
 
@@ -77,15 +97,18 @@ struct Label {
 
 impl Template {
     /// Builds a template from the annotated image, its mask (≥ 128 = object) and
-    /// pose. Points are the pixels inside the mask plus a one-pixel ring just outside
-    /// it, so the object's outline against the platform contributes too.
+    /// pose, for the features, intensity weight and parallax of `cfg`. Points are the
+    /// pixels inside the mask plus a one-pixel ring just outside it, so the object's
+    /// outline against the platform contributes too.
     pub fn new(
         image: &RgbImage,
         mask: &GrayImage,
         pose: ImagePose,
         symmetry_order: u32,
-        features: Features,
+        cfg: &AlignConfig,
     ) -> Result<Self, String> {
+        let features = cfg.features;
+        let intensity_weight = if features == Features::Opponent { cfg.intensity_weight as f32 } else { 1.0 };
         if image.dimensions() != mask.dimensions() {
             return Err(format!(
                 "mask is {}x{} but the image is {}x{}",
@@ -102,23 +125,26 @@ impl Template {
         }
         let finest = coarsest.min(1);
         let pyramid = Pyramid::new(image, Some(mask), features, 0, coarsest);
-        let build = |ring: bool| {
+        let build = |ring: bool, sectors: usize| {
             (0..=coarsest)
                 .map(|k| {
                     let scale = 0.5f64.powi(k as i32);
-                    level_points(pyramid.level(k), (pose.u * scale, pose.v * scale), ring)
+                    level_points(pyramid.level(k), (pose.u * scale, pose.v * scale), ring, intensity_weight, sectors)
                 })
                 .collect::<Option<Vec<_>>>()
                 .ok_or("the object leaves fewer than 8 sample points, or no contrast in any colour channel, at some pyramid level")
         };
-        let levels = build(true)?;
-        let interior = build(false)?;
+        let levels = build(true, cfg.sectors)?;
+        // For fitting the parallax: one plain correlation over the object's own
+        // pixels measures how well its whole shape fits.
+        let interior = build(false, 1)?;
         Ok(Self {
             pose,
             symmetry_order: symmetry_order.max(1),
             native_size: image.dimensions(),
+            extent,
             features,
-            parallax: ParallaxModel::default(),
+            parallax: cfg.parallax,
             coarsest,
             finest,
             levels,
@@ -128,7 +154,7 @@ impl Template {
 
     /// Reads `image.png`, `mask.png` and `label.json` (`{u, v, theta_deg}`) of `dir`,
     /// the layout of a data set's `annotated/` folder.
-    pub fn load(dir: &Path, symmetry_order: u32, features: Features) -> Result<Self, AlignError> {
+    pub fn load(dir: &Path, symmetry_order: u32, cfg: &AlignConfig) -> Result<Self, AlignError> {
         let read = |name: &str| {
             let path = dir.join(name);
             image::open(&path).map_err(|e| AlignError::Unreadable { path, what: format!("not a readable image ({e})") })
@@ -143,7 +169,7 @@ impl Template {
             what: format!("label does not parse as {{u, v, theta_deg}} ({e})"),
         })?;
         let pose = ImagePose::new(label.u, label.v, label.theta_deg);
-        Self::new(&image, &mask, pose, symmetry_order, features)
+        Self::new(&image, &mask, pose, symmetry_order, cfg)
             .map_err(|what| AlignError::Invalid { path: dir.join("mask.png"), what })
     }
 
@@ -155,7 +181,8 @@ impl Template {
         Self { parallax, ..self }
     }
 
-    /// The template without its ring points (the object's own pixels only).
+    /// The template without its ring points (the object's own pixels only), in one
+    /// sector.
     pub fn interior_only(&self) -> Self {
         Self { levels: self.interior.clone(), ..self.clone() }
     }
@@ -188,7 +215,13 @@ fn mask_extent(mask: &GrayImage) -> Option<f64> {
     (x0 != u32::MAX).then(|| f64::from((x1 - x0 + 1).max(y1 - y0 + 1)))
 }
 
-fn level_points(plane: &Plane, reference: (f64, f64), with_ring: bool) -> Option<TemplateLevel> {
+fn level_points(
+    plane: &Plane,
+    reference: (f64, f64),
+    with_ring: bool,
+    intensity_weight: f32,
+    sectors: usize,
+) -> Option<TemplateLevel> {
     let (w, h) = (plane.width, plane.height);
     let coverage = |x: usize, y: usize| plane.data[y * w + x][3];
     let in_ring = |x: usize, y: usize| {
@@ -222,38 +255,52 @@ fn level_points(plane: &Plane, reference: (f64, f64), with_ring: bool) -> Option
     // A regular sub-grid keeps the points spread over the whole object.
     let stride = ((selected.len() as f64 / MAX_POINTS as f64).sqrt().ceil() as usize).max(1);
     let kept: Vec<_> = selected.into_iter().filter(|&(x, y, _)| x % stride == 0 && y % stride == 0).collect();
-    let n = kept.len() as f32;
-    let mut mean = [0.0f32; 3];
-    for &(x, y, _) in &kept {
-        for (c, m) in mean.iter_mut().enumerate() {
-            *m += plane.data[y * w + x][c] / n;
+    // Pie slices only where each still gets enough points for a stable correlation.
+    let count = if kept.len() >= MIN_SECTOR_POINTS * sectors { sectors.clamp(1, MAX_SECTORS) } else { 1 };
+    let sector_of = |x: usize, y: usize| {
+        let a = (y as f64 + 0.5 - reference.1).atan2(x as f64 + 0.5 - reference.0) + std::f64::consts::PI;
+        ((a / std::f64::consts::TAU * count as f64) as usize).min(count - 1)
+    };
+    let mut kept = kept;
+    kept.sort_by_key(|&(x, y, _)| sector_of(x, y));
+    let mut points = Vec::with_capacity(kept.len());
+    let mut slices = Vec::with_capacity(count);
+    for s in 0..count {
+        let members: Vec<_> = kept.iter().filter(|&&(x, y, _)| sector_of(x, y) == s).copied().collect();
+        let start = points.len();
+        let n = members.len().max(1) as f32;
+        let mut mean = [0.0f32; 3];
+        for &(x, y, _) in &members {
+            for (c, m) in mean.iter_mut().enumerate() {
+                *m += plane.data[y * w + x][c] / n;
+            }
         }
-    }
-    let mut norm = [0.0f32; 3];
-    for &(x, y, _) in &kept {
-        for c in 0..3 {
-            norm[c] += (plane.data[y * w + x][c] - mean[c]).powi(2);
+        let mut norm = [0.0f32; 3];
+        for &(x, y, _) in &members {
+            for c in 0..3 {
+                norm[c] += (plane.data[y * w + x][c] - mean[c]).powi(2);
+            }
         }
-    }
-    // A channel whose standard deviation is under 1/500 of full scale is flat.
-    let channel_weights = norm.map(|s| if (s / n).sqrt() > 2e-3 { 1.0 } else { 0.0 });
-    let points: Vec<TemplatePoint> = kept
-        .iter()
-        .map(|&(x, y, ring)| {
+        // A channel whose standard deviation is under 1/500 of full scale is flat.
+        let mut channel_weights = norm.map(|s| if (s / n).sqrt() > 2e-3 { 1.0 } else { 0.0 });
+        channel_weights[2] *= intensity_weight;
+        for &(x, y, ring) in &members {
             let p = plane.data[y * w + x];
             let value = std::array::from_fn(|c| if norm[c] > 0.0 { (p[c] - mean[c]) / norm[c].sqrt() } else { 0.0 });
-            TemplatePoint {
+            points.push(TemplatePoint {
                 dx: (x as f64 + 0.5 - reference.0) as f32,
                 dy: (y as f64 + 0.5 - reference.1) as f32,
                 value,
                 ring,
-            }
-        })
-        .collect();
-    if channel_weights.iter().all(|&c| c == 0.0) {
+            });
+        }
+        let usable = members.len() >= 4 && channel_weights.iter().any(|&c| c > 0.0);
+        slices.push(Sector { start, end: points.len(), channel_weights, usable });
+    }
+    if !slices.iter().any(|s| s.usable) {
         return None;
     }
     let radius = points.iter().map(|p| p.dx.hypot(p.dy)).fold(1.0f32, f32::max);
     let angle_step_deg = (1.0 / f64::from(radius)).to_degrees().min(MAX_ANGLE_STEP_DEG);
-    Some(TemplateLevel { points, channel_weights, radius, angle_step_deg })
+    Some(TemplateLevel { points, sectors: slices, radius, angle_step_deg })
 }

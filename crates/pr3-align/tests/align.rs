@@ -2,7 +2,7 @@
 //! that is off in position and arbitrary in angle, under a change of light.
 
 use image::{GrayImage, Rgb, RgbImage};
-use pr3_align::{align, AlignConfig, AngleSearch, Features, Template};
+use pr3_align::{align, AlignConfig, AngleSearch, Template};
 use pr3_types::{angle_error_deg, ImagePose};
 
 const W: u32 = 320;
@@ -46,7 +46,7 @@ fn render(pose: ImagePose, gain: f32, offset: f32, background: [f32; 3]) -> (Rgb
 fn template() -> Template {
     let annotated = ImagePose::new(150.0, 110.0, 20.0);
     let (image, mask) = render(annotated, 1.0, 0.0, [0.35, 0.4, 0.5]);
-    Template::new(&image, &mask, annotated, 1, Features::default()).expect("template builds")
+    Template::new(&image, &mask, annotated, 1, &AlignConfig::default()).expect("template builds")
 }
 
 #[test]
@@ -100,9 +100,9 @@ fn another_resolution_of_the_same_camera_is_scaled() {
 fn bad_templates_are_refused_with_the_reason() {
     let (image, _) = render(ImagePose::new(150.0, 110.0, 0.0), 1.0, 0.0, [0.3, 0.3, 0.3]);
     let empty = GrayImage::new(W, H);
-    let err = Template::new(&image, &empty, ImagePose::new(150.0, 110.0, 0.0), 1, Features::Rgb).unwrap_err();
+    let err = Template::new(&image, &empty, ImagePose::new(150.0, 110.0, 0.0), 1, &AlignConfig::default()).unwrap_err();
     assert!(err.contains("empty"), "{err}");
     let small = GrayImage::new(W / 2, H);
-    let err = Template::new(&image, &small, ImagePose::new(150.0, 110.0, 0.0), 1, Features::Rgb).unwrap_err();
+    let err = Template::new(&image, &small, ImagePose::new(150.0, 110.0, 0.0), 1, &AlignConfig::default()).unwrap_err();
     assert!(err.contains("160x240") && err.contains("320x240"), "{err}");
 }

@@ -38,10 +38,7 @@ impl Estimator {
     pub fn load(dir: &Path, device: Device) -> Result<Self, NetError> {
         let (checkpoint, vs, net) = load_checkpoint(dir, device)?;
         let aligner = match checkpoint.align {
-            Some(cfg) => {
-                let template = Template::load(&dir.join(TEMPLATE_DIR), checkpoint.net.symmetry_order, cfg.features)?;
-                Some((template.with_parallax(cfg.parallax), cfg))
-            }
+            Some(cfg) => Some((Template::load(&dir.join(TEMPLATE_DIR), checkpoint.net.symmetry_order, &cfg)?, cfg)),
             None => None,
         };
         Ok(Self { checkpoint, _vs: vs, net, device, aligner })

@@ -11,14 +11,8 @@ use std::time::Instant;
 /// The data set's annotated view as a template; fails before any training when it
 /// cannot be aligned (an object too small, say).
 pub fn template_for(dataset: &Dataset, cfg: &AlignConfig) -> Result<Template, TrainError> {
-    Template::new(
-        &dataset.image.to_rgb8(),
-        &dataset.mask,
-        dataset.annotated_pose(),
-        dataset.meta.symmetry_order,
-        cfg.features,
-    )
-    .map_err(|what| TrainError::Invalid(format!("{}: {what}", dataset.root.join("annotated/mask.png").display())))
+    Template::new(&dataset.image.to_rgb8(), &dataset.mask, dataset.annotated_pose(), dataset.meta.symmetry_order, cfg)
+        .map_err(|what| TrainError::Invalid(format!("{}: {what}", dataset.root.join("annotated/mask.png").display())))
 }
 
 /// Fits the parallax on up to `max_images` unlabeled images, spread over the set,
