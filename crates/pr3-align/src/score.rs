@@ -2,8 +2,9 @@
 //!
 //! With template values t (zero mean, unit norm) and image samples x over n
 //! points, ZNCC = Σ t·x / sqrt(Σ x² − (Σ x)²/n): the image mean drops out of the
-//! numerator because Σ t = 0. The score is the mean over the template's channels
-//! with contrast, in [-1, 1].
+//! numerator because Σ t = 0. Negative channel correlations count as 0; the score
+//! is the weighted mean over the template's channels with contrast, per sector, then
+//! the mean over sectors, in [0, 1].
 
 use crate::pyramid::Plane;
 use crate::template::{TemplateLevel, TemplatePoint};
@@ -35,6 +36,10 @@ impl Sums {
             let var = self.xx[c] - self.x[c] * self.x[c] / n;
             // A flat image patch correlates with nothing.
             let ncc = if var > 1e-8 { self.tx[c] / var.sqrt() } else { 0.0 };
+            // A channel whose contrast flipped (a platform of another hue turns the
+            // object-against-platform edge round in a chromaticity) gives nothing
+            // rather than a penalty that would outvote the channels that agree.
+            let ncc = ncc.max(0.0);
             total += weights[c] * ncc;
             weight += weights[c];
         }
