@@ -18,16 +18,17 @@ struct Sums {
 
 impl Sums {
     #[inline]
-    fn add(&mut self, t: &[f32; 3], x: &[f32; 4]) {
+    fn add(&mut self, p: &TemplatePoint, x: &[f32; 4]) {
         for c in 0..3 {
-            self.x[c] += x[c];
-            self.xx[c] += x[c] * x[c];
-            self.tx[c] += t[c] * x[c];
+            let wx = p.weight * x[c];
+            self.x[c] += wx;
+            self.xx[c] += wx * x[c];
+            self.tx[c] += p.value[c] * x[c];
         }
     }
 
-    fn zncc(&self, n: usize, weights: &[f32; 3]) -> f32 {
-        let n = n as f32;
+    /// `n`: the sum of the points' weights.
+    fn zncc(&self, n: f32, weights: &[f32; 3]) -> f32 {
         let (mut total, mut weight) = (0.0, 0.0);
         for c in 0..3 {
             if weights[c] == 0.0 {
@@ -117,11 +118,11 @@ pub(crate) fn score_lattice(level: &TemplateLevel, plane: &Plane, offsets: &Latt
         if inside {
             // The common case, without per-sample clamping.
             for (p, &off) in points.iter().zip(&offsets.linear[range]) {
-                sums.add(&p.value, &plane.data[(base + off) as usize]);
+                sums.add(p, &plane.data[(base + off) as usize]);
             }
         } else {
             for (p, &(ox, oy)) in points.iter().zip(&offsets.xy[range]) {
-                sums.add(&p.value, plane.clamped(x + ox, y + oy));
+                sums.add(p, plane.clamped(x + ox, y + oy));
             }
         }
         sums
@@ -138,7 +139,7 @@ fn combine(level: &TemplateLevel, mut sums_of: impl FnMut(std::ops::Range<usize>
     for sector in &level.sectors {
         let sums = sums_of(sector.start..sector.end);
         if sector.usable {
-            total += sums.zncc(sector.end - sector.start, &sector.channel_weights);
+            total += sums.zncc(sector.weight_sum, &sector.channel_weights);
             usable += 1;
         }
     }
@@ -163,7 +164,7 @@ pub(crate) fn score_continuous(
             let (px, py) = parallax.displacement(p);
             let x = u + c * p.dx + s * p.dy + px;
             let y = v - s * p.dx + c * p.dy + py;
-            sums.add(&p.value, &plane.bilinear(x, y));
+            sums.add(p, &plane.bilinear(x, y));
         }
         sums
     })

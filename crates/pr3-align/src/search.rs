@@ -39,6 +39,10 @@ pub struct AlignConfig {
     /// many slices use one.
     #[serde(default = "default_sectors")]
     pub sectors: usize,
+    /// Weight of a point at the reference point relative to one at the template's
+    /// rim (linear in between): the outer points tell the angle.
+    #[serde(default = "default_centre_weight")]
+    pub centre_weight: f64,
     /// When the best pose in the window scores below this, the whole image is
     /// searched as well and the better result kept: the network then most likely
     /// looked at something else (a distractor, a shadow). `None`: the window only.
@@ -48,6 +52,10 @@ pub struct AlignConfig {
     /// unlabeled images when the model is trained.
     #[serde(default)]
     pub parallax: ParallaxModel,
+}
+
+fn default_centre_weight() -> f64 {
+    0.5
 }
 
 fn default_sectors() -> usize {
@@ -71,6 +79,7 @@ impl Default for AlignConfig {
             features: Features::default(),
             intensity_weight: default_intensity_weight(),
             sectors: default_sectors(),
+            centre_weight: default_centre_weight(),
             global_below: default_global_below(),
             parallax: ParallaxModel::default(),
         }

@@ -26,7 +26,10 @@ const MAX_SECTORS: usize = 16;
 pub struct TemplatePoint {
     pub dx: f32,
     pub dy: f32,
+    /// Zero-mean, unit-norm under the weights, and multiplied by the weight.
     pub value: [f32; 3],
+    /// The point's weight in the correlation.
+    pub weight: f32,
     /// A point of the ring just outside the mask (the platform), not of the object.
     pub ring: bool,
 }
@@ -38,6 +41,8 @@ pub struct Sector {
     /// The points `start..end` of the level.
     pub start: usize,
     pub end: usize,
+    /// Sum of the points' weights.
+    pub weight_sum: f32,
     /// Per channel: 1 (or the intensity weight) with contrast in the slice, 0 for a
     /// flat channel, whose correlation would be noise.
     pub channel_weights: [f32; 3],
@@ -125,11 +130,12 @@ impl Template {
         }
         let finest = coarsest.min(1);
         let pyramid = Pyramid::new(image, Some(mask), features, 0, coarsest);
-        let build = |ring: bool, sectors: usize| {
+        let build = |with_ring: bool, sectors: usize| {
+            let options = PointOptions { with_ring, intensity_weight, sectors, centre_weight: cfg.centre_weight };
             (0..=coarsest)
                 .map(|k| {
                     let scale = 0.5f64.powi(k as i32);
-                    level_points(pyramid.level(k), (pose.u * scale, pose.v * scale), ring, intensity_weight, sectors)
+                    level_points(pyramid.level(k), (pose.u * scale, pose.v * scale), options)
                 })
                 .collect::<Option<Vec<_>>>()
                 .ok_or("the object leaves fewer than 8 sample points, or no contrast in any colour channel, at some pyramid level")
@@ -215,13 +221,17 @@ fn mask_extent(mask: &GrayImage) -> Option<f64> {
     (x0 != u32::MAX).then(|| f64::from((x1 - x0 + 1).max(y1 - y0 + 1)))
 }
 
-fn level_points(
-    plane: &Plane,
-    reference: (f64, f64),
+/// What shapes a level's points besides the image.
+#[derive(Clone, Copy)]
+struct PointOptions {
     with_ring: bool,
     intensity_weight: f32,
     sectors: usize,
-) -> Option<TemplateLevel> {
+    centre_weight: f64,
+}
+
+fn level_points(plane: &Plane, reference: (f64, f64), options: PointOptions) -> Option<TemplateLevel> {
+    let PointOptions { with_ring, intensity_weight, sectors, centre_weight } = options;
     let (w, h) = (plane.width, plane.height);
     let coverage = |x: usize, y: usize| plane.data[y * w + x][3];
     let in_ring = |x: usize, y: usize| {
@@ -263,22 +273,32 @@ fn level_points(
     };
     let mut kept = kept;
     kept.sort_by_key(|&(x, y, _)| sector_of(x, y));
+    let radius = kept
+        .iter()
+        .map(|&(x, y, _)| (x as f64 + 0.5 - reference.0).hypot(y as f64 + 0.5 - reference.1))
+        .fold(1.0, f64::max);
+    // Rotation moves a point by r·dθ: the outer points tell the angle, so they
+    // weigh more; the centre still counts for the position.
     let mut points = Vec::with_capacity(kept.len());
     let mut slices = Vec::with_capacity(count);
     for s in 0..count {
         let members: Vec<_> = kept.iter().filter(|&&(x, y, _)| sector_of(x, y) == s).copied().collect();
         let start = points.len();
-        let n = members.len().max(1) as f32;
+        let weight = |x: usize, y: usize| {
+            let r = (x as f64 + 0.5 - reference.0).hypot(y as f64 + 0.5 - reference.1);
+            (centre_weight + (1.0 - centre_weight) * r / radius) as f32
+        };
+        let n: f32 = members.iter().map(|&(x, y, _)| weight(x, y)).sum::<f32>().max(1e-6);
         let mut mean = [0.0f32; 3];
         for &(x, y, _) in &members {
             for (c, m) in mean.iter_mut().enumerate() {
-                *m += plane.data[y * w + x][c] / n;
+                *m += weight(x, y) * plane.data[y * w + x][c] / n;
             }
         }
         let mut norm = [0.0f32; 3];
         for &(x, y, _) in &members {
             for c in 0..3 {
-                norm[c] += (plane.data[y * w + x][c] - mean[c]).powi(2);
+                norm[c] += weight(x, y) * (plane.data[y * w + x][c] - mean[c]).powi(2);
             }
         }
         // A channel whose standard deviation is under 1/500 of full scale is flat.
@@ -286,21 +306,23 @@ fn level_points(
         channel_weights[2] *= intensity_weight;
         for &(x, y, ring) in &members {
             let p = plane.data[y * w + x];
-            let value = std::array::from_fn(|c| if norm[c] > 0.0 { (p[c] - mean[c]) / norm[c].sqrt() } else { 0.0 });
+            let wt = weight(x, y);
+            let value =
+                std::array::from_fn(|c| if norm[c] > 0.0 { wt * (p[c] - mean[c]) / norm[c].sqrt() } else { 0.0 });
             points.push(TemplatePoint {
                 dx: (x as f64 + 0.5 - reference.0) as f32,
                 dy: (y as f64 + 0.5 - reference.1) as f32,
                 value,
+                weight: wt,
                 ring,
             });
         }
         let usable = members.len() >= 4 && channel_weights.iter().any(|&c| c > 0.0);
-        slices.push(Sector { start, end: points.len(), channel_weights, usable });
+        slices.push(Sector { start, end: points.len(), weight_sum: n, channel_weights, usable });
     }
     if !slices.iter().any(|s| s.usable) {
         return None;
     }
-    let radius = points.iter().map(|p| p.dx.hypot(p.dy)).fold(1.0f32, f32::max);
-    let angle_step_deg = (1.0 / f64::from(radius)).to_degrees().min(MAX_ANGLE_STEP_DEG);
-    Some(TemplateLevel { points, sectors: slices, radius, angle_step_deg })
+    let angle_step_deg = (1.0 / radius).to_degrees().min(MAX_ANGLE_STEP_DEG);
+    Some(TemplateLevel { points, sectors: slices, radius: radius as f32, angle_step_deg })
 }

@@ -116,4 +116,3 @@ fn bad_templates_are_refused_with_the_reason() {
     let err = Template::new(&image, &small, ImagePose::new(150.0, 110.0, 0.0), 1, &AlignConfig::default()).unwrap_err();
     assert!(err.contains("160x240") && err.contains("320x240"), "{err}");
 }
-
