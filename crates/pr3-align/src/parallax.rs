@@ -22,10 +22,6 @@ const MIN_SCORE: f64 = 0.5;
 /// than any object standing in the view of a top camera has).
 const GRID: i32 = 3;
 const GRID_HEIGHT_STEP: f64 = 0.03;
-/// The ring height grid: ±RING_GRID steps of RING_STEP (fractions of the camera
-/// height; the platform lies below the reference point, so mostly negative).
-const RING_GRID: i32 = 4;
-const RING_STEP: f64 = 0.02;
 
 /// What [`fit_parallax`] found.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -74,15 +70,16 @@ pub fn fit_parallax(
         return ParallaxFit { model, used: 0, given: images.len(), score_flat: 0.0, score_fitted: 0.0 };
     }
     let score_flat = mean_score(&flat);
-    // γ from the object's own points: the ring lies on the platform, whose height
-    // a gradient over the object cannot describe.
+    // γ from the object's own points: the ring's pixels are platform, which only
+    // follows the outline; with them the fit comes out at a fraction of the
+    // object's real gradient (measured on the duck: 0.9e-4 against 2.5e-4 per px).
     let interior = flat.interior_only();
     let grid_step = GRID_HEIGHT_STEP / flat.extent;
     let steps: Vec<f64> = (-GRID..=GRID).map(|i| f64::from(i) * grid_step).collect();
     let mut samples = Vec::with_capacity(steps.len() * steps.len());
     for &gy in &steps {
         for &gx in &steps {
-            let model = ParallaxModel { gamma: [gx, gy], ring: 0.0 };
+            let model = ParallaxModel { gamma: [gx, gy] };
             samples.push(([gx, gy], mean_score(&interior.clone().with_parallax(model))));
         }
     }
@@ -91,28 +88,9 @@ pub fn fit_parallax(
     let limit = f64::from(GRID) * grid_step;
     let best_sample = samples.iter().max_by(|a, b| a.1.total_cmp(&b.1)).expect("grid is not empty").0;
     let gamma = quadratic_peak(&samples).filter(|g| g.iter().all(|x| x.abs() <= limit)).unwrap_or(best_sample);
-    // Then the ring's height, with γ fixed, on the whole template.
-    let rings: Vec<(f64, f64)> = (-RING_GRID..=RING_GRID)
-        .map(|i| {
-            let ring = f64::from(i) * RING_STEP;
-            (ring, mean_score(&flat.clone().with_parallax(ParallaxModel { gamma, ring })))
-        })
-        .collect();
-    let best_ring = rings.iter().max_by(|a, b| a.1.total_cmp(&b.1)).expect("grid is not empty").0;
-    let ring = parabola_peak(&rings).filter(|r| r.abs() <= f64::from(RING_GRID) * RING_STEP).unwrap_or(best_ring);
-    let model = ParallaxModel { gamma, ring };
+    let model = ParallaxModel { gamma };
     let score_fitted = mean_score(&flat.with_parallax(model));
     ParallaxFit { model, used: starts.len(), given: images.len(), score_flat, score_fitted }
-}
-
-/// The maximum of the least-squares parabola through `samples`, if it is concave.
-fn parabola_peak(samples: &[(f64, f64)]) -> Option<f64> {
-    use nalgebra::{DMatrix, DVector};
-    let rows: Vec<f64> = samples.iter().flat_map(|(x, _)| [1.0, *x, x * x]).collect();
-    let a = DMatrix::from_row_slice(samples.len(), 3, &rows);
-    let b = DVector::from_iterator(samples.len(), samples.iter().map(|s| s.1));
-    let coef = a.svd(true, true).solve(&b, 1e-12).ok()?;
-    (coef[2] < 0.0).then(|| -coef[1] / (2.0 * coef[2]))
 }
 
 /// The maximum of the least-squares quadratic a + b·x + c·y + d·x² + e·xy + f·y²

@@ -59,14 +59,15 @@ pub(crate) struct Parallax {
     pub from_centre: (f32, f32),
     /// γ at this level (per level pixel).
     pub gamma: [f32; 2],
-    /// Height of the ring points (the platform around the object).
-    pub ring: f32,
 }
 
 impl Parallax {
     #[inline]
     fn displacement(&self, p: &TemplatePoint) -> (f32, f32) {
-        let h = if p.ring { self.ring } else { self.gamma[0] * p.dx + self.gamma[1] * p.dy };
+        // Ring points are platform beside the silhouette: they stay where the flat
+        // template has them (measured: letting them follow γ·o as well costs the
+        // duck 1.5 % SR and 2.8° AAE).
+        let h = if p.ring { 0.0 } else { self.gamma[0] * p.dx + self.gamma[1] * p.dy };
         (self.from_centre.0 * h, self.from_centre.1 * h)
     }
 }

@@ -85,12 +85,11 @@ pub struct Template {
 
 /// How high the template's points stand, as fractions of the camera height above
 /// the reference point: γ·o for a point of the object at offset o (native pixels,
-/// at the annotated angle), `ring` for the platform just around it.
+/// at the annotated angle); the ring points just outside the mask stay flat.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct ParallaxModel {
     /// Per native pixel, in the template's frame (it turns with the object).
     pub gamma: [f64; 2],
-    pub ring: f64,
 }
 
 #[derive(Deserialize)]
@@ -200,7 +199,6 @@ impl Template {
         crate::score::Parallax {
             from_centre: ((u - centre.0) as f32, (v - centre.1) as f32),
             gamma: self.parallax.gamma.map(|g| (g / scale) as f32),
-            ring: self.parallax.ring as f32,
         }
     }
 

@@ -12,23 +12,44 @@ const H: u32 = 240;
 /// rotation but the identity maps it onto itself) at `pose`. Light: each channel is
 /// `gain * value + offset`; the background is a vertical ramp of `background`.
 fn render(pose: ImagePose, gain: f32, offset: f32, background: [f32; 3]) -> (RgbImage, GrayImage) {
+    render_with_parallax(pose, gain, offset, background, [0.0; 2])
+}
+
+/// As [`render`], with the parallax model of `Template::with_parallax` built in: a
+/// point of the object at offset o (pixels, object at 0°) is drawn at
+/// P + R·o + (P − c)·(γ·o); the platform is flat.
+fn render_with_parallax(
+    pose: ImagePose,
+    gain: f32,
+    offset: f32,
+    background: [f32; 3],
+    gamma: [f64; 2],
+) -> (RgbImage, GrayImage) {
     let (s, c) = pose.theta_deg.to_radians().sin_cos();
+    let e = (pose.u - f64::from(W) / 2.0, pose.v - f64::from(H) / 2.0);
+    // q − P = M·o with M = R + e·γᵀ; drawn by inverting M.
+    let m = [[c + e.0 * gamma[0], s + e.0 * gamma[1]], [-s + e.1 * gamma[0], c + e.1 * gamma[1]]];
+    let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
     let mut image = RgbImage::new(W, H);
     let mut mask = GrayImage::new(W, H);
     for y in 0..H {
         for x in 0..W {
-            // Into the object frame: forward axis +a, left axis +b (screen up at 0°).
             let (du, dv) = (x as f64 + 0.5 - pose.u, y as f64 + 0.5 - pose.v);
-            let a = c * du - s * dv;
-            let b = -s * du - c * dv;
+            let ox = (m[1][1] * du - m[0][1] * dv) / det;
+            let oy = (-m[1][0] * du + m[0][0] * dv) / det;
+            // Object frame: forward axis +a, left axis +b (screen up at 0°).
+            let (a, b) = (ox, -oy);
             let body = (a / 36.0).powi(2) + (b / 22.0).powi(2) <= 1.0;
             let head = (a - 18.0).powi(2) + b.powi(2) <= 13.0f64.powi(2);
+            let eye = (a - 26.0).powi(2) + (b.abs() - 7.0).powi(2) <= 9.0;
             let tip = (a - 36.0).abs() < 6.0 && b.abs() < 4.0;
             let ramp = 0.8 + 0.2 * y as f32 / H as f32;
             let mut value = background.map(|v| v * ramp);
             if body || tip {
                 value = if tip {
                     [0.9, 0.3, 0.1]
+                } else if eye && body {
+                    [0.1, 0.1, 0.15]
                 } else if head {
                     [0.75, 0.65, 0.1]
                 } else {
@@ -115,4 +136,63 @@ fn bad_templates_are_refused_with_the_reason() {
     let small = GrayImage::new(W / 2, H);
     let err = Template::new(&image, &small, ImagePose::new(150.0, 110.0, 0.0), 1, &AlignConfig::default()).unwrap_err();
     assert!(err.contains("160x240") && err.contains("320x240"), "{err}");
+}
+
+#[test]
+fn occluding_a_quarter_of_the_object_keeps_the_pose() {
+    let template = template();
+    let truth = ImagePose::new(170.0, 125.0, 130.0);
+    let (mut image, _) = render(truth, 0.9, 0.05, [0.35, 0.4, 0.5]);
+    // A dark bar across the tail end.
+    let (s, c) = truth.theta_deg.to_radians().sin_cos();
+    let tail = (truth.u - 30.0 * c, truth.v + 30.0 * s);
+    for y in 0..H {
+        for x in 0..W {
+            if (x as f64 - tail.0).hypot(y as f64 - tail.1) < 16.0 {
+                image.put_pixel(x, y, Rgb([20, 20, 25]));
+            }
+        }
+    }
+    let found = align(&template, &image, &ImagePose::new(180.0, 118.0, 0.0), &AlignConfig::default());
+    let pos = (found.pose.u - truth.u).hypot(found.pose.v - truth.v);
+    let ang = angle_error_deg(found.pose.theta_deg, truth.theta_deg, 1);
+    assert!(pos < 1.0 && ang < 1.0, "found {:?} ({pos:.2} px, {ang:.2} deg)", found.pose);
+}
+
+#[test]
+fn parallax_is_learnt_from_unlabeled_views_and_removes_the_angle_bias() {
+    // The annotated view at the image centre shows no parallax, like the real
+    // annotated images; the unlabeled views off-centre do.
+    let gamma = [9e-4, -6e-4];
+    let annotated = ImagePose::new(f64::from(W) / 2.0, f64::from(H) / 2.0, 0.0);
+    let (image, mask) = render(annotated, 1.0, 0.0, [0.35, 0.4, 0.5]);
+    let cfg = AlignConfig::default();
+    let flat = Template::new(&image, &mask, annotated, 1, &cfg).unwrap();
+    let views: Vec<RgbImage> = [
+        (60.0, 50.0, 30.0),
+        (260.0, 60.0, 110.0),
+        (70.0, 190.0, 200.0),
+        (250.0, 180.0, 290.0),
+        (160.0, 45.0, 250.0),
+        (55.0, 120.0, 75.0),
+        (265.0, 120.0, 160.0),
+        (160.0, 195.0, 340.0),
+    ]
+    .iter()
+    .map(|&(u, v, t)| render_with_parallax(ImagePose::new(u, v, t), 1.0, 0.0, [0.35, 0.4, 0.5], gamma).0)
+    .collect();
+    let fit = pr3_align::fit_parallax(&flat, &views, &cfg, |_, _| {});
+    assert_eq!(fit.used, views.len());
+    for (found, planted) in fit.model.gamma.iter().zip(gamma) {
+        assert!((found - planted).abs() < 0.35 * planted.abs(), "fitted {:?}, planted {gamma:?}", fit.model);
+    }
+    // On a new view across the axis from the centre, the flat template turns to
+    // follow the displaced head; the fitted one does not.
+    let truth = ImagePose::new(160.0, 40.0, 0.0);
+    let (view, _) = render_with_parallax(truth, 1.0, 0.0, [0.35, 0.4, 0.5], gamma);
+    let error = |t: &Template| angle_error_deg(align(t, &view, &truth, &cfg).pose.theta_deg, truth.theta_deg, 1);
+    let (before, after) = (error(&flat), error(&flat.clone().with_parallax(fit.model)));
+    // Not to zero: here the outline moves too, while the model keeps the ring flat
+    // (right for real objects, whose silhouette stands lower than their top).
+    assert!(after < 0.6 * before, "angle error {before:.2} deg flat, {after:.2} deg fitted");
 }

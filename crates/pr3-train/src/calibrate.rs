@@ -38,10 +38,9 @@ pub fn calibrate_parallax(
         }
     });
     eprintln!(
-        "parallax: gamma ({:.2e}, {:.2e}) per px, ring {:.3}, from {}/{} images, mean ZNCC {:.4} -> {:.4}, {:.0} s",
+        "parallax: gamma ({:.2e}, {:.2e}) per px from {}/{} images, mean ZNCC {:.4} -> {:.4}, {:.0} s",
         fit.model.gamma[0],
         fit.model.gamma[1],
-        fit.model.ring,
         fit.used,
         fit.given,
         fit.score_flat,
