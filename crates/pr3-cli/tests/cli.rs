@@ -106,4 +106,39 @@ fn predict_writes_native_csv_and_refuses_non_images() {
         assert!(v.get(key).is_some_and(|x| x.is_number()), "{key} missing in {out}");
     }
     assert_eq!(v["n"], 2);
+
+    // The untrained network alone is lost; its template alignment finds the
+    // object. (Position only: the toy arrow's faint head leaves its angle nearly
+    // 180° ambiguous.)
+    let (ok, out, err) = pr3(&["eval", "--model", &model, "--dataset", &data, "--json", "--no-align"]);
+    assert!(ok, "{err}");
+    let network: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    let (aligned_ape, network_ape) = (v["ape"].as_f64().unwrap(), network["ape"].as_f64().unwrap());
+    assert!(aligned_ape < 2.0 && network_ape > 3.0 * aligned_ape, "{network} vs {v}");
+}
+
+#[test]
+fn calibrate_rewrites_the_parallax_and_refuses_models_without_alignment() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = toy(&tmp.path().join("toy"));
+    let model = tmp.path().join("model");
+    untrained_model(Path::new(&data), &model);
+    let config = model.join("config.json");
+    let mut checkpoint: serde_json::Value = serde_json::from_slice(&std::fs::read(&config).unwrap()).unwrap();
+    checkpoint["align"]["parallax"]["gamma"] = serde_json::json!([0.5, 0.5]);
+    std::fs::write(&config, checkpoint.to_string()).unwrap();
+
+    let model_arg = model.to_string_lossy().into_owned();
+    let (ok, _, err) = pr3(&["calibrate", "--model", &model_arg, "--dataset", &data]);
+    assert!(ok, "{err}");
+    assert!(err.contains("parallax: gamma"), "{err}");
+    let rewritten: serde_json::Value = serde_json::from_slice(&std::fs::read(&config).unwrap()).unwrap();
+    let gamma = rewritten["align"]["parallax"]["gamma"].as_array().unwrap();
+    assert!(gamma.iter().all(|g| g.as_f64().unwrap().abs() < 0.1), "refitted: {gamma:?}");
+    assert!(!model.join("config.json.partial").exists());
+
+    checkpoint["align"] = serde_json::Value::Null;
+    std::fs::write(&config, checkpoint.to_string()).unwrap();
+    let (ok, _, err) = pr3(&["calibrate", "--model", &model_arg, "--dataset", &data]);
+    assert!(!ok && err.contains("does not align"), "{err}");
 }
