@@ -9,6 +9,7 @@
 
 mod error;
 mod frame;
+pub mod modes;
 mod package;
 mod recipe;
 mod types;
