@@ -1,0 +1,217 @@
+//! The RTDE server: handshake, recipes with per-connection input ownership, data
+//! streaming at the requested frequency (`ur-interfaces.md` §2, `rtde-interop.md`).
+
+use crate::fields::{input_type, output_type};
+use crate::state::SharedState;
+use std::net::SocketAddr;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::net::{TcpListener, TcpStream};
+use tokio::task::JoinHandle;
+use ur_rtde::{decode, encode, Direction, Package, Recipe, SetupAnswer, WarningLevel, PROTOCOL_VERSION};
+
+/// The controller version the simulator reports (an e-Series on 5.15).
+pub const CONTROLLER_VERSION: (u32, u32, u32, u32) = (5, 15, 0, 12345);
+/// The e-Series control cycle.
+const CYCLE: Duration = Duration::from_millis(2);
+
+/// A running RTDE server; stops when dropped.
+pub struct RtdeServer {
+    local_addr: SocketAddr,
+    tasks: Vec<JoinHandle<()>>,
+}
+
+impl Drop for RtdeServer {
+    fn drop(&mut self) {
+        self.tasks.iter().for_each(JoinHandle::abort);
+    }
+}
+
+impl RtdeServer {
+    /// Listens on `bind` (host:port; port 0 for an ephemeral one) and advances the
+    /// controller clock every 2 ms.
+    pub async fn start(bind: &str, state: SharedState) -> std::io::Result<Self> {
+        let listener = TcpListener::bind(bind).await?;
+        let local_addr = listener.local_addr()?;
+        let clock_state = Arc::clone(&state);
+        let clock = tokio::spawn(async move {
+            let mut tick = tokio::time::interval(CYCLE);
+            loop {
+                tick.tick().await;
+                clock_state.lock().expect("state lock").timestamp += CYCLE.as_secs_f64();
+            }
+        });
+        let accept = tokio::spawn(async move {
+            let ids = AtomicU64::new(1);
+            while let Ok((stream, _)) = listener.accept().await {
+                let id = ids.fetch_add(1, Ordering::Relaxed);
+                tokio::spawn(serve(stream, id, Arc::clone(&state)));
+            }
+        });
+        Ok(Self { local_addr, tasks: vec![clock, accept] })
+    }
+
+    pub fn local_addr(&self) -> SocketAddr {
+        self.local_addr
+    }
+}
+
+/// One client connection.
+struct Session {
+    id: u64,
+    state: SharedState,
+    output: Option<Recipe>,
+    frequency: f64,
+    inputs: Vec<Recipe>,
+    streaming: bool,
+}
+
+async fn serve(mut stream: TcpStream, id: u64, state: SharedState) {
+    let _ = stream.set_nodelay(true);
+    let mut session = Session { id, state, output: None, frequency: 500.0, inputs: Vec::new(), streaming: false };
+    let mut buf = Vec::with_capacity(4096);
+    let mut chunk = [0u8; 4096];
+    let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / 500.0));
+    loop {
+        tokio::select! {
+            read = stream.read(&mut chunk) => {
+                let Ok(n) = read else { break };
+                if n == 0 {
+                    break;
+                }
+                buf.extend_from_slice(&chunk[..n]);
+                loop {
+                    match decode(Direction::ToController, &buf) {
+                        Ok(Some((package, used))) => {
+                            buf.drain(..used);
+                            let replies = session.handle(package);
+                            if let Some(f) = replies.1 {
+                                tick = tokio::time::interval(Duration::from_secs_f64(1.0 / f));
+                            }
+                            for reply in replies.0 {
+                                if write(&mut stream, &reply).await.is_err() {
+                                    session.release();
+                                    return;
+                                }
+                            }
+                        }
+                        Ok(None) => break,
+                        Err(e) => {
+                            // What a real controller does with garbage: say so, hang up.
+                            let message = Package::TextMessage {
+                                message: format!("protocol error: {e}").chars().take(255).collect(),
+                                source: "ur-sim".into(),
+                                level: WarningLevel::Exception,
+                            };
+                            let _ = write(&mut stream, &message).await;
+                            session.release();
+                            return;
+                        }
+                    }
+                }
+            }
+            _ = tick.tick(), if session.streaming => {
+                if let Some(data) = session.data() {
+                    if write(&mut stream, &data).await.is_err() {
+                        break;
+                    }
+                }
+            }
+        }
+    }
+    session.release();
+}
+
+async fn write(stream: &mut TcpStream, package: &Package) -> std::io::Result<()> {
+    let bytes = encode(package).map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidData, e))?;
+    stream.write_all(&bytes).await
+}
+
+impl Session {
+    /// Replies to one package, and a new streaming frequency if it set one.
+    fn handle(&mut self, package: Package) -> (Vec<Package>, Option<f64>) {
+        match package {
+            Package::RequestProtocolVersion { version } => {
+                (vec![Package::ProtocolVersionReply { accepted: version == PROTOCOL_VERSION }], None)
+            }
+            Package::GetControllerVersion => {
+                let (major, minor, bugfix, build) = crate::rtde_server::CONTROLLER_VERSION;
+                (vec![Package::ControllerVersion { major, minor, bugfix, build }], None)
+            }
+            Package::SetupOutputs { frequency, names } => {
+                let answers: Vec<SetupAnswer> =
+                    names.iter().map(|n| output_type(n).map_or(SetupAnswer::NotFound, SetupAnswer::Type)).collect();
+                // e-Series: 1..500 Hz; a valid recipe gets id 1 (one output recipe).
+                let valid = (1.0..=500.0).contains(&frequency);
+                let recipe = Recipe::from_setup(&names, 1, &answers).ok().filter(|_| valid);
+                let recipe_id = if recipe.is_some() { 1 } else { 0 };
+                self.output = recipe;
+                self.frequency = frequency.clamp(1.0, 500.0);
+                (vec![Package::SetupOutputsReply { recipe_id, answers }], Some(self.frequency))
+            }
+            Package::SetupInputs { names } => {
+                let mut state = self.state.lock().expect("state lock");
+                let answers: Vec<SetupAnswer> = names
+                    .iter()
+                    .map(|n| match input_type(n) {
+                        None => SetupAnswer::NotFound,
+                        Some(_) if state.fieldbus.contains(n) => SetupAnswer::InUse,
+                        Some(_) if state.owners.get(n).is_some_and(|o| *o != self.id) => SetupAnswer::InUse,
+                        Some(t) => SetupAnswer::Type(t),
+                    })
+                    .collect();
+                // Ids 1, 2, 3 … per connection, as clients assume; 0 = refused.
+                let next = u8::try_from(self.inputs.len() + 1).unwrap_or(0);
+                match Recipe::from_setup(&names, next, &answers) {
+                    Ok(recipe) if next != 0 => {
+                        for name in &names {
+                            state.owners.insert(name.clone(), self.id);
+                        }
+                        self.inputs.push(recipe);
+                        (vec![Package::SetupInputsReply { recipe_id: next, answers }], None)
+                    }
+                    _ => (vec![Package::SetupInputsReply { recipe_id: 0, answers }], None),
+                }
+            }
+            Package::Start => {
+                self.streaming = self.output.is_some();
+                (vec![Package::StartReply { accepted: self.streaming }], None)
+            }
+            Package::Pause => {
+                self.streaming = false;
+                (vec![Package::PauseReply { accepted: true }], None)
+            }
+            Package::Data { recipe_id, payload } => {
+                let recipe = self.inputs.iter().find(|r| r.id == recipe_id);
+                if let Some(values) = recipe.and_then(|r| r.decode(recipe_id, &payload).ok()) {
+                    let mut state = self.state.lock().expect("state lock");
+                    for ((name, _), value) in recipe.expect("found").fields.iter().zip(values) {
+                        state.inputs.insert(name.clone(), value);
+                    }
+                }
+                (vec![], None)
+            }
+            // Text messages from clients land in the log; replies never come from clients.
+            _ => (vec![], None),
+        }
+    }
+
+    /// The data package of the output recipe, unless the stream is stalled.
+    fn data(&self) -> Option<Package> {
+        let recipe = self.output.as_ref()?;
+        let state = self.state.lock().expect("state lock");
+        if state.stall_stream {
+            return None;
+        }
+        let values: Vec<_> = recipe.fields.iter().map(|(n, t)| state.output(n, *t)).collect();
+        recipe.encode(&values).ok()
+    }
+
+    /// Gives up this connection's inputs.
+    fn release(&self) {
+        let mut state = self.state.lock().expect("state lock");
+        state.owners.retain(|_, owner| *owner != self.id);
+    }
+}
