@@ -9,6 +9,7 @@ use std::sync::Arc;
 use std::time::Duration;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream};
+use tokio::sync::watch;
 use tokio::task::JoinHandle;
 use ur_rtde::{decode, encode, Direction, Package, Recipe, SetupAnswer, WarningLevel, PROTOCOL_VERSION};
 
@@ -36,18 +37,26 @@ impl RtdeServer {
         let listener = TcpListener::bind(bind).await?;
         let local_addr = listener.local_addr()?;
         let clock_state = Arc::clone(&state);
+        // The control cycle: the clock advances and every session may send a package.
+        let (cycle_tx, cycle_rx) = watch::channel(0u64);
         let clock = tokio::spawn(async move {
             let mut tick = tokio::time::interval(CYCLE);
+            tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
+            let mut cycle = 0u64;
             loop {
                 tick.tick().await;
-                clock_state.lock().expect("state lock").timestamp += CYCLE.as_secs_f64();
+                cycle += 1;
+                clock_state.lock().expect("state lock").timestamp = cycle as f64 * CYCLE.as_secs_f64();
+                if cycle_tx.send(cycle).is_err() {
+                    return;
+                }
             }
         });
         let accept = tokio::spawn(async move {
             let ids = AtomicU64::new(1);
             while let Ok((stream, _)) = listener.accept().await {
                 let id = ids.fetch_add(1, Ordering::Relaxed);
-                tokio::spawn(serve(stream, id, Arc::clone(&state)));
+                tokio::spawn(serve(stream, id, Arc::clone(&state), cycle_rx.clone()));
             }
         });
         Ok(Self { local_addr, tasks: vec![clock, accept] })
@@ -68,12 +77,13 @@ struct Session {
     streaming: bool,
 }
 
-async fn serve(mut stream: TcpStream, id: u64, state: SharedState) {
+async fn serve(mut stream: TcpStream, id: u64, state: SharedState, mut cycles: watch::Receiver<u64>) {
     let _ = stream.set_nodelay(true);
     let mut session = Session { id, state, output: None, frequency: 500.0, inputs: Vec::new(), streaming: false };
     let mut buf = Vec::with_capacity(4096);
     let mut chunk = [0u8; 4096];
-    let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / 500.0));
+    // Every floor(500 / f)-th control cycle carries a package.
+    let mut decimation = 1u64;
     loop {
         tokio::select! {
             read = stream.read(&mut chunk) => {
@@ -88,7 +98,7 @@ async fn serve(mut stream: TcpStream, id: u64, state: SharedState) {
                             buf.drain(..used);
                             let replies = session.handle(package);
                             if let Some(f) = replies.1 {
-                                tick = tokio::time::interval(Duration::from_secs_f64(1.0 / f));
+                                decimation = ((500.0 / f).floor() as u64).max(1);
                             }
                             for reply in replies.0 {
                                 if write(&mut stream, &reply).await.is_err() {
@@ -112,10 +122,17 @@ async fn serve(mut stream: TcpStream, id: u64, state: SharedState) {
                     }
                 }
             }
-            _ = tick.tick(), if session.streaming => {
-                if let Some(data) = session.data() {
-                    if write(&mut stream, &data).await.is_err() {
-                        break;
+            changed = cycles.changed(), if session.streaming => {
+                if changed.is_err() {
+                    break;
+                }
+                let cycle = *cycles.borrow_and_update();
+                if cycle % decimation == 0 {
+                    if let Some(data) = session.data() {
+                        if write(&mut stream, &data).await.is_err() {
+                            break;
+                        }
+                        session.state.lock().expect("state lock").packages_sent += 1;
                     }
                 }
             }

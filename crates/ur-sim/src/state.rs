@@ -25,6 +25,8 @@ pub struct ControllerState {
     pub fieldbus: HashSet<String>,
     /// Fault injection: while set, the RTDE server sends no data packages.
     pub stall_stream: bool,
+    /// Data packages the RTDE server has written, all sessions.
+    pub packages_sent: u64,
 }
 
 impl Default for ControllerState {
@@ -42,6 +44,7 @@ impl Default for ControllerState {
             owners: HashMap::new(),
             fieldbus: HashSet::new(),
             stall_stream: false,
+            packages_sent: 0,
         }
     }
 }
