@@ -3,11 +3,11 @@
 //!
 //!   cargo run -p ur-link --example rtde_bench [SECONDS]   (default 60)
 
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 use ur_link::{RtdeConfig, RtdeSession};
 use ur_rtde::{decode, encode, Direction, FieldType, Package, Recipe, SetupAnswer, Value};
-use ur_sim::{ControllerState, RtdeServer};
+use ur_sim::{Ports, Simulator};
 
 fn cpu_seconds() -> f64 {
     // utime + stime of this process, in clock ticks (100 per second on Linux).
@@ -63,9 +63,9 @@ fn codec_throughput() {
 async fn main() {
     let seconds: f64 = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(60.0);
     codec_throughput();
-    let state = Arc::new(Mutex::new(ControllerState::default()));
-    let server = RtdeServer::start("127.0.0.1:0", Arc::clone(&state)).await.unwrap();
-    let cfg = RtdeConfig::orchestrator(&server.local_addr().to_string(), 500.0);
+    let sim = Simulator::start(&Ports::ephemeral()).await.unwrap();
+    let state = Arc::clone(&sim.state);
+    let cfg = RtdeConfig::orchestrator(&sim.rtde_addr().to_string(), 500.0);
     let mut session = RtdeSession::connect(&cfg).await.unwrap();
     let sent0 = state.lock().unwrap().packages_sent;
     let (mut received, mut missed, mut repeated) = (0u64, 0u64, 0u64);

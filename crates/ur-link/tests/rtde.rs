@@ -1,16 +1,16 @@
 //! Our RTDE client against the simulator's RTDE server on loopback.
 
-use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use ur_link::{spawn_receiver, RtdeConfig, RtdeError, RtdeSession};
 use ur_rtde::modes::RobotMode;
 use ur_rtde::Value;
-use ur_sim::{ControllerState, RtdeServer, SharedState};
+use ur_sim::{Ports, SharedState, Simulator};
 
-async fn sim() -> (RtdeServer, SharedState) {
-    let state: SharedState = Arc::new(Mutex::new(ControllerState::default()));
-    let server = RtdeServer::start("127.0.0.1:0", Arc::clone(&state)).await.unwrap();
-    (server, state)
+/// The simulator, and its state for the test to change.
+async fn sim() -> (Simulator, SharedState) {
+    let sim = Simulator::start(&Ports::ephemeral()).await.unwrap();
+    let state = std::sync::Arc::clone(&sim.state);
+    (sim, state)
 }
 
 #[tokio::test]
@@ -21,7 +21,7 @@ async fn handshake_then_the_simulated_state_streams_in() {
         s.robot_mode = RobotMode::Running;
         s.actual_tcp_pose = [0.4, -0.1, 0.3, 0.0, 3.1, 0.0];
     }
-    let cfg = RtdeConfig::orchestrator(&server.local_addr().to_string(), 500.0);
+    let cfg = RtdeConfig::orchestrator(&server.rtde_addr().to_string(), 500.0);
     let mut session = RtdeSession::connect(&cfg).await.unwrap();
     assert_eq!(session.controller_version.0, 5);
     assert_eq!(session.output.id, 1);
@@ -42,7 +42,7 @@ async fn handshake_then_the_simulated_state_streams_in() {
 #[tokio::test]
 async fn refused_recipes_name_their_fields() {
     let (server, state) = sim().await;
-    let address = server.local_addr().to_string();
+    let address = server.rtde_addr().to_string();
     let mut cfg = RtdeConfig::orchestrator(&address, 125.0);
     cfg.outputs.push("no_such_field".into());
     let err = RtdeSession::connect(&cfg).await.err().unwrap();
@@ -86,7 +86,7 @@ async fn refused_recipes_name_their_fields() {
 #[tokio::test]
 async fn a_stalled_stream_is_noticed_and_the_link_comes_back() {
     let (server, state) = sim().await;
-    let mut cfg = RtdeConfig::orchestrator(&server.local_addr().to_string(), 500.0);
+    let mut cfg = RtdeConfig::orchestrator(&server.rtde_addr().to_string(), 500.0);
     cfg.stale_after = Duration::from_millis(50);
     let (mut rx, task) = spawn_receiver(cfg);
     let wait = |rx: &mut tokio::sync::watch::Receiver<ur_link::LinkState>, f: fn(&ur_link::LinkState) -> bool| {

@@ -6,7 +6,6 @@ use crate::state::SharedState;
 use std::net::SocketAddr;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
-use std::time::Duration;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream};
 use tokio::sync::watch;
@@ -15,8 +14,6 @@ use ur_rtde::{decode, encode, Direction, Package, Recipe, SetupAnswer, WarningLe
 
 /// The controller version the simulator reports (an e-Series on 5.15).
 pub const CONTROLLER_VERSION: (u32, u32, u32, u32) = (5, 15, 0, 12345);
-/// The e-Series control cycle.
-const CYCLE: Duration = Duration::from_millis(2);
 
 /// A running RTDE server; stops when dropped.
 pub struct RtdeServer {
@@ -31,35 +28,19 @@ impl Drop for RtdeServer {
 }
 
 impl RtdeServer {
-    /// Listens on `bind` (host:port; port 0 for an ephemeral one) and advances the
-    /// controller clock every 2 ms.
-    pub async fn start(bind: &str, state: SharedState) -> std::io::Result<Self> {
+    /// Listens on `bind` (host:port; port 0 for an ephemeral one); data packages
+    /// follow the control cycles of `cycles` (see [`crate::clock`]).
+    pub async fn start(bind: &str, state: SharedState, cycles: watch::Receiver<u64>) -> std::io::Result<Self> {
         let listener = TcpListener::bind(bind).await?;
         let local_addr = listener.local_addr()?;
-        let clock_state = Arc::clone(&state);
-        // The control cycle: the clock advances and every session may send a package.
-        let (cycle_tx, cycle_rx) = watch::channel(0u64);
-        let clock = tokio::spawn(async move {
-            let mut tick = tokio::time::interval(CYCLE);
-            tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
-            let mut cycle = 0u64;
-            loop {
-                tick.tick().await;
-                cycle += 1;
-                clock_state.lock().expect("state lock").timestamp = cycle as f64 * CYCLE.as_secs_f64();
-                if cycle_tx.send(cycle).is_err() {
-                    return;
-                }
-            }
-        });
         let accept = tokio::spawn(async move {
             let ids = AtomicU64::new(1);
             while let Ok((stream, _)) = listener.accept().await {
                 let id = ids.fetch_add(1, Ordering::Relaxed);
-                tokio::spawn(serve(stream, id, Arc::clone(&state), cycle_rx.clone()));
+                tokio::spawn(serve(stream, id, Arc::clone(&state), cycles.clone()));
             }
         });
-        Ok(Self { local_addr, tasks: vec![clock, accept] })
+        Ok(Self { local_addr, tasks: vec![accept] })
     }
 
     pub fn local_addr(&self) -> SocketAddr {

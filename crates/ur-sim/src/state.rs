@@ -27,6 +27,12 @@ pub struct ControllerState {
     pub stall_stream: bool,
     /// Data packages the RTDE server has written, all sessions.
     pub packages_sent: u64,
+    /// The program the dashboard loaded.
+    pub loaded_program: Option<String>,
+    /// Controller time of the last protective stop (for the 5 s unlock rule).
+    pub protective_stop_at: Option<f64>,
+    /// Whether the teach pendant has the robot in remote control.
+    pub remote_control: bool,
 }
 
 impl Default for ControllerState {
@@ -45,11 +51,22 @@ impl Default for ControllerState {
             fieldbus: HashSet::new(),
             stall_stream: false,
             packages_sent: 0,
+            loaded_program: None,
+            protective_stop_at: None,
+            remote_control: true,
         }
     }
 }
 
 impl ControllerState {
+    /// Fault injection: a protective stop now (the arm stops, the program keeps
+    /// its state, unlocking is refused for 5 s).
+    pub fn protective_stop(&mut self) {
+        self.safety_mode = SafetyMode::ProtectiveStop;
+        self.protective_stop_at = Some(self.timestamp);
+        self.actual_tcp_speed = [0.0; 6];
+    }
+
     /// The current value of output field `name` of type `t`.
     pub fn output(&self, name: &str, t: FieldType) -> Value {
         let status_bits = u32::from(self.robot_mode == RobotMode::Running)

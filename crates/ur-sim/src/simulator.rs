@@ -1,0 +1,60 @@
+//! The simulator as one unit: the controller state, its clock and its servers.
+
+use crate::state::{ControllerState, SharedState};
+use crate::{clock, DashboardServer, RtdeServer};
+use std::net::SocketAddr;
+use std::sync::{Arc, Mutex};
+use tokio::task::JoinHandle;
+
+/// Where the servers listen. A real controller uses 30004 and 29999 on its address.
+#[derive(Debug, Clone)]
+pub struct Ports {
+    pub host: String,
+    pub rtde: u16,
+    pub dashboard: u16,
+}
+
+impl Ports {
+    /// The controller's standard ports on `host`.
+    pub fn standard(host: &str) -> Self {
+        Self { host: host.into(), rtde: 30004, dashboard: 29999 }
+    }
+
+    /// Ephemeral ports on 127.0.0.1, for tests.
+    pub fn ephemeral() -> Self {
+        Self { host: "127.0.0.1".into(), rtde: 0, dashboard: 0 }
+    }
+}
+
+/// A running simulator; everything stops when it is dropped.
+pub struct Simulator {
+    pub state: SharedState,
+    pub rtde: RtdeServer,
+    pub dashboard: DashboardServer,
+    clock: JoinHandle<()>,
+}
+
+impl Drop for Simulator {
+    fn drop(&mut self) {
+        self.clock.abort();
+    }
+}
+
+impl Simulator {
+    pub async fn start(ports: &Ports) -> std::io::Result<Self> {
+        let state: SharedState = Arc::new(Mutex::new(ControllerState::default()));
+        let (clock, cycles) = clock::start(Arc::clone(&state));
+        let rtde = RtdeServer::start(&format!("{}:{}", ports.host, ports.rtde), Arc::clone(&state), cycles).await?;
+        let dashboard =
+            DashboardServer::start(&format!("{}:{}", ports.host, ports.dashboard), Arc::clone(&state)).await?;
+        Ok(Self { state, rtde, dashboard, clock })
+    }
+
+    pub fn rtde_addr(&self) -> SocketAddr {
+        self.rtde.local_addr()
+    }
+
+    pub fn dashboard_addr(&self) -> SocketAddr {
+        self.dashboard.local_addr()
+    }
+}
