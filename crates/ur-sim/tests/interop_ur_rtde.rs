@@ -1,0 +1,68 @@
+//! The arbiter of protocol correctness: the third-party client `ur-rtde` 1.6.5 (PyPI,
+//! installed by scripts/setup into `.venv-ur`) against our simulator. It connects to
+//! the controller's fixed ports, so the simulator serves 30004/29999 on its own
+//! loopback address.
+
+use std::process::Command;
+use ur_rtde::modes::{RobotMode, SafetyMode};
+use ur_sim::{Ports, Simulator};
+
+const PYTHON: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../.venv-ur/bin/python");
+
+fn run_python(script: &str) -> String {
+    let out = Command::new(PYTHON)
+        .args(["-c", script])
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run {PYTHON} ({e}): run scripts/setup, which installs ur-rtde"));
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(out.status.success(), "ur-rtde failed:\n{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    stdout
+}
+
+fn numbers(line: &str) -> Vec<f64> {
+    line.split(|c: char| !(c.is_ascii_digit() || c == '.' || c == '-' || c == 'e'))
+        .filter(|s| !s.is_empty())
+        .map(|s| s.parse().unwrap())
+        .collect()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn ur_rtde_receive_interface_reads_the_simulated_state() {
+    let host = "127.0.0.41";
+    let sim = Simulator::start(&Ports::standard(host)).await.expect("ports 30004/29999 free on 127.0.0.41");
+    let pose = [0.41, -0.13, 0.27, 0.1, 3.0, -0.2];
+    let q = [0.3, -1.2, 1.4, -1.8, -1.57, 0.5];
+    {
+        let mut s = sim.state.lock().unwrap();
+        s.robot_mode = RobotMode::Running;
+        s.safety_mode = SafetyMode::Reduced;
+        s.actual_tcp_pose = pose;
+        s.actual_q = q;
+    }
+    let script = format!(
+        r#"
+import time, rtde_receive
+r = rtde_receive.RTDEReceiveInterface("{host}", 500.0,
+    ["timestamp", "actual_TCP_pose", "actual_q", "robot_mode", "safety_mode", "runtime_state"])
+t0 = r.getTimestamp(); time.sleep(0.2); t1 = r.getTimestamp()
+print("pose", r.getActualTCPPose())
+print("q", r.getActualQ())
+print("modes", r.getRobotMode(), r.getSafetyMode())
+print("time", t0, t1)
+r.disconnect()
+"#
+    );
+    let out = tokio::task::spawn_blocking(move || run_python(&script)).await.unwrap();
+    // The values after each line's key word.
+    let line = |key: &str| {
+        let l = out.lines().find(|l| l.starts_with(key)).unwrap_or_else(|| panic!("no {key} in {out}"));
+        l[key.len()..].to_string()
+    };
+    let got_pose = numbers(&line("pose"));
+    let got_q = numbers(&line("q"));
+    assert!(got_pose.iter().zip(pose).all(|(a, b)| (a - b).abs() < 1e-12), "{got_pose:?} vs {pose:?}");
+    assert!(got_q.iter().zip(q).all(|(a, b)| (a - b).abs() < 1e-12), "{got_q:?} vs {q:?}");
+    assert_eq!(numbers(&line("modes")), vec![7.0, 2.0], "RUNNING, REDUCED");
+    let t = numbers(&line("time"));
+    assert!(t[1] - t[0] > 0.1, "the controller clock runs as ur-rtde sees it: {t:?}");
+}
