@@ -66,3 +66,39 @@ r.disconnect()
     let t = numbers(&line("time"));
     assert!(t[1] - t[0] > 0.1, "the controller clock runs as ur-rtde sees it: {t:?}");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn ur_rtde_dashboard_client_drives_the_simulated_controller() {
+    let host = "127.0.0.42";
+    let sim = Simulator::start(&Ports::standard(host)).await.expect("ports 30004/29999 free on 127.0.0.42");
+    let script = format!(
+        r#"
+import time, dashboard_client
+d = dashboard_client.DashboardClient("{host}")
+d.connect()
+print("connected", int(d.isConnected()))
+print("mode0", d.robotmode())
+d.powerOn()
+for _ in range(100):
+    if "IDLE" in d.robotmode(): break
+    time.sleep(0.02)
+d.brakeRelease()
+print("mode1", d.robotmode())
+d.loadURP("pr3_control.urp")
+d.play()
+print("running", int(d.running()))
+print("version", d.polyscopeVersion())
+d.disconnect()
+"#
+    );
+    let out = tokio::task::spawn_blocking(move || run_python(&script)).await.unwrap();
+    for expected in
+        ["connected 1", "mode0 Robotmode: POWER_OFF", "mode1 Robotmode: RUNNING", "running 1", "version 5.15.0.12345"]
+    {
+        assert!(out.lines().any(|l| l.trim() == expected), "no {expected:?} in:\n{out}");
+    }
+    let s = sim.state.lock().unwrap();
+    assert_eq!(s.robot_mode, RobotMode::Running);
+    assert_eq!(s.loaded_program.as_deref(), Some("pr3_control.urp"));
+    assert_eq!(s.runtime_state, ur_rtde::modes::RuntimeState::Playing);
+}
