@@ -1,7 +1,8 @@
 //! The controller's RTDE field table: name → official type (`ur-interfaces.md`
 //! §2.5). Clients decode data packages with their own table, so every type here
-//! must be the controller's. This is the subset an orchestrator needs plus all
-//! registers; URCL's full table (≈ 400 names) is still to be copied in.
+//! must be the controller's. This is what an orchestrator needs, every register, and
+//! everything `ur_rtde` 1.6.5 asks for with its default list; URCL's full table
+//! (≈ 400 names) is still to be copied in.
 
 use ur_rtde::FieldType::{self, *};
 
@@ -35,6 +36,26 @@ const OUTPUTS: &[(&str, FieldType)] = &[
     ("payload_inertia", Vector6d),
     ("tcp_offset", Vector6d),
     ("ft_raw_wrench", Vector6d),
+    // The rest of the list a client such as ur_rtde asks for by default.
+    ("target_qdd", Vector6d),
+    ("target_current", Vector6d),
+    ("target_moment", Vector6d),
+    ("actual_current", Vector6d),
+    ("actual_current_as_torque", Vector6d),
+    ("joint_control_output", Vector6d),
+    ("target_TCP_speed", Vector6d),
+    ("joint_temperatures", Vector6d),
+    ("actual_execution_time", Double),
+    ("actual_tool_accelerometer", Vector3d),
+    ("actual_momentum", Double),
+    ("actual_main_voltage", Double),
+    ("actual_robot_voltage", Double),
+    ("actual_robot_current", Double),
+    ("actual_joint_voltage", Vector6d),
+    ("standard_analog_input0", Double),
+    ("standard_analog_input1", Double),
+    ("standard_analog_output0", Double),
+    ("standard_analog_output1", Double),
 ];
 
 const INPUTS: &[(&str, FieldType)] = &[

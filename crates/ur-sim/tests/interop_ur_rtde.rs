@@ -102,3 +102,40 @@ d.disconnect()
     assert_eq!(s.loaded_program.as_deref(), Some("pr3_control.urp"));
     assert_eq!(s.runtime_state, ur_rtde::modes::RuntimeState::Playing);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn ur_rtde_default_field_list_is_served_with_the_official_types() {
+    // With no variable list ur_rtde asks for its whole default list (two `v`, one
+    // `O` at 500 Hz) and decodes the packages with its own type table: one wrong
+    // size in our table would shift every field after it.
+    let host = "127.0.0.43";
+    let sim = Simulator::start(&Ports::standard(host)).await.expect("ports 30004/29999 free on 127.0.0.43");
+    let pose = [0.2, 0.3, 0.4, 0.0, 0.0, 1.0];
+    {
+        let mut s = sim.state.lock().unwrap();
+        s.actual_tcp_pose = pose;
+        s.robot_mode = RobotMode::Idle;
+        s.safety_mode = SafetyMode::Normal;
+    }
+    let script = format!(
+        r#"
+import time, rtde_receive
+r = rtde_receive.RTDEReceiveInterface("{host}")
+time.sleep(0.1)
+print("pose", r.getActualTCPPose())
+print("modes", r.getRobotMode(), r.getSafetyMode(), r.getRuntimeState())
+print("bits", r.getSafetyStatusBits())
+r.disconnect()
+"#
+    );
+    let out = tokio::task::spawn_blocking(move || run_python(&script)).await.unwrap();
+    let line = |key: &str| {
+        let l = out.lines().find(|l| l.starts_with(key)).unwrap_or_else(|| panic!("no {key} in {out}"));
+        l[key.len()..].to_string()
+    };
+    let got = numbers(&line("pose"));
+    assert!(got.iter().zip(pose).all(|(a, b)| (a - b).abs() < 1e-12), "{got:?}");
+    // IDLE, NORMAL, STOPPED; safety bit 0 = normal mode.
+    assert_eq!(numbers(&line("modes")), vec![5.0, 1.0, 1.0]);
+    assert_eq!(numbers(&line("bits")), vec![1.0]);
+}
