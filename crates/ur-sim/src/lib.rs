@@ -1,15 +1,17 @@
 //! A UR controller simulator. So far: the RTDE server (port 30004 of a real
-//! controller) and the dashboard server (29999) over a shared, simulated controller
-//! state. Script port, motion and camera follow (issue #3).
+//! controller), the dashboard server (29999) and the script ports (30001-30003) over
+//! a shared, simulated controller state. Motion and camera follow (issue #3).
 
 pub mod clock;
 pub mod dashboard_server;
 pub mod fields;
 pub mod rtde_server;
+pub mod script_server;
 pub mod simulator;
 pub mod state;
 
 pub use dashboard_server::DashboardServer;
 pub use rtde_server::RtdeServer;
+pub use script_server::ScriptServer;
 pub use simulator::{Ports, Simulator};
 pub use state::{ControllerState, SharedState};

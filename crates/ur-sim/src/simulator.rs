@@ -1,7 +1,7 @@
 //! The simulator as one unit: the controller state, its clock and its servers.
 
 use crate::state::{ControllerState, SharedState};
-use crate::{clock, DashboardServer, RtdeServer};
+use crate::{clock, DashboardServer, RtdeServer, ScriptServer};
 use std::net::SocketAddr;
 use std::sync::{Arc, Mutex};
 use tokio::task::JoinHandle;
@@ -12,17 +12,19 @@ pub struct Ports {
     pub host: String,
     pub rtde: u16,
     pub dashboard: u16,
+    /// Script ports: primary, secondary, real-time.
+    pub script: Vec<u16>,
 }
 
 impl Ports {
     /// The controller's standard ports on `host`.
     pub fn standard(host: &str) -> Self {
-        Self { host: host.into(), rtde: 30004, dashboard: 29999 }
+        Self { host: host.into(), rtde: 30004, dashboard: 29999, script: vec![30001, 30002, 30003] }
     }
 
     /// Ephemeral ports on 127.0.0.1, for tests.
     pub fn ephemeral() -> Self {
-        Self { host: "127.0.0.1".into(), rtde: 0, dashboard: 0 }
+        Self { host: "127.0.0.1".into(), rtde: 0, dashboard: 0, script: vec![0] }
     }
 }
 
@@ -31,6 +33,7 @@ pub struct Simulator {
     pub state: SharedState,
     pub rtde: RtdeServer,
     pub dashboard: DashboardServer,
+    pub script: Vec<ScriptServer>,
     clock: JoinHandle<()>,
 }
 
@@ -47,7 +50,11 @@ impl Simulator {
         let rtde = RtdeServer::start(&format!("{}:{}", ports.host, ports.rtde), Arc::clone(&state), cycles).await?;
         let dashboard =
             DashboardServer::start(&format!("{}:{}", ports.host, ports.dashboard), Arc::clone(&state)).await?;
-        Ok(Self { state, rtde, dashboard, clock })
+        let mut script = Vec::new();
+        for port in &ports.script {
+            script.push(ScriptServer::start(&format!("{}:{port}", ports.host), Arc::clone(&state)).await?);
+        }
+        Ok(Self { state, rtde, dashboard, script, clock })
     }
 
     pub fn rtde_addr(&self) -> SocketAddr {
@@ -56,5 +63,10 @@ impl Simulator {
 
     pub fn dashboard_addr(&self) -> SocketAddr {
         self.dashboard.local_addr()
+    }
+
+    /// The first script port's address (the primary interface on standard ports).
+    pub fn script_addr(&self) -> SocketAddr {
+        self.script[0].local_addr()
     }
 }

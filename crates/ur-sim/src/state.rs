@@ -33,6 +33,8 @@ pub struct ControllerState {
     pub protective_stop_at: Option<f64>,
     /// Whether the teach pendant has the robot in remote control.
     pub remote_control: bool,
+    /// The last URScript received on a script port.
+    pub script: Option<String>,
 }
 
 impl Default for ControllerState {
@@ -54,6 +56,7 @@ impl Default for ControllerState {
             loaded_program: None,
             protective_stop_at: None,
             remote_control: true,
+            script: None,
         }
     }
 }

@@ -4,7 +4,7 @@
 use clap::Parser;
 use ur_sim::{Ports, Simulator};
 
-/// Simulated UR e-Series controller: RTDE and dashboard server.
+/// Simulated UR e-Series controller: RTDE, dashboard and script ports.
 #[derive(Parser)]
 #[command(name = "ur-sim", version, about)]
 struct Args {
@@ -22,7 +22,7 @@ struct Args {
 #[tokio::main]
 async fn main() -> std::process::ExitCode {
     let args = Args::parse();
-    let ports = Ports { host: args.bind.clone(), rtde: args.rtde_port, dashboard: args.dashboard_port };
+    let ports = Ports { rtde: args.rtde_port, dashboard: args.dashboard_port, ..Ports::standard(&args.bind) };
     let sim = match Simulator::start(&ports).await {
         Ok(sim) => sim,
         Err(e) => {
@@ -30,7 +30,13 @@ async fn main() -> std::process::ExitCode {
             return std::process::ExitCode::FAILURE;
         }
     };
-    eprintln!("ur-sim: RTDE on {}, dashboard on {}; Ctrl-C stops", sim.rtde_addr(), sim.dashboard_addr());
+    let script: Vec<String> = sim.script.iter().map(|s| s.local_addr().port().to_string()).collect();
+    eprintln!(
+        "ur-sim: RTDE on {}, dashboard on {}, script ports {}; Ctrl-C stops",
+        sim.rtde_addr(),
+        sim.dashboard_addr(),
+        script.join(", ")
+    );
     let _ = tokio::signal::ctrl_c().await;
     std::process::ExitCode::SUCCESS
 }

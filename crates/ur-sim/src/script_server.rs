@@ -1,0 +1,79 @@
+//! The script ports (primary 30001, secondary 30002, real-time 30003): a client
+//! sends URScript text; a program `def name(): … end` replaces the running one.
+//! (A real controller also streams robot-state packages on these ports; clients
+//! that only upload scripts ignore them, and the simulator sends none.)
+
+use crate::state::SharedState;
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::io::AsyncReadExt;
+use tokio::net::{TcpListener, TcpStream};
+use tokio::task::JoinHandle;
+use ur_rtde::modes::RuntimeState;
+
+/// A program is complete when no byte has arrived for this long (or the client
+/// closed): URScript has no length prefix.
+const QUIET: Duration = Duration::from_millis(100);
+
+/// A running script server; stops when dropped.
+pub struct ScriptServer {
+    local_addr: SocketAddr,
+    task: JoinHandle<()>,
+}
+
+impl Drop for ScriptServer {
+    fn drop(&mut self) {
+        self.task.abort();
+    }
+}
+
+impl ScriptServer {
+    pub async fn start(bind: &str, state: SharedState) -> std::io::Result<Self> {
+        let listener = TcpListener::bind(bind).await?;
+        let local_addr = listener.local_addr()?;
+        let task = tokio::spawn(async move {
+            while let Ok((stream, _)) = listener.accept().await {
+                tokio::spawn(serve(stream, Arc::clone(&state)));
+            }
+        });
+        Ok(Self { local_addr, task })
+    }
+
+    pub fn local_addr(&self) -> SocketAddr {
+        self.local_addr
+    }
+}
+
+async fn serve(mut stream: TcpStream, state: SharedState) {
+    let mut text = Vec::new();
+    let mut chunk = [0u8; 8192];
+    loop {
+        match tokio::time::timeout(QUIET, stream.read(&mut chunk)).await {
+            Ok(Ok(0)) | Ok(Err(_)) => break,
+            Ok(Ok(n)) => text.extend_from_slice(&chunk[..n]),
+            Err(_) if !text.is_empty() => {
+                run(&text, &state);
+                text.clear();
+            }
+            Err(_) => {}
+        }
+    }
+    if !text.is_empty() {
+        run(&text, &state);
+    }
+}
+
+/// Starts a received program: the controller runs the last `def … end` it got.
+fn run(text: &[u8], state: &SharedState) {
+    let program = String::from_utf8_lossy(text).into_owned();
+    let mut s = state.lock().expect("state lock");
+    if program.trim_start().starts_with("def ") && program.trim_end().ends_with("end") {
+        s.runtime_state = RuntimeState::Playing;
+        s.script = Some(program);
+    } else {
+        // A bare statement runs as a one-line program and ends at once.
+        s.script = Some(program);
+        s.runtime_state = RuntimeState::Stopped;
+    }
+}
