@@ -1,13 +1,12 @@
 //! The dashboard server (TCP 29999, `ur-interfaces.md` §4): the greeting, then one
 //! reply line per command line, changing the simulated controller's modes.
 
+use crate::server::TcpServer;
 use crate::state::SharedState;
-use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
-use tokio::net::{TcpListener, TcpStream};
-use tokio::task::JoinHandle;
+use tokio::net::TcpStream;
 use ur_rtde::modes::{RobotMode, RuntimeState, SafetyMode};
 
 /// What the simulator reports as its software version (matches the RTDE `v` reply).
@@ -17,33 +16,9 @@ pub const UNLOCK_DELAY_S: f64 = 5.0;
 /// Powering on takes the arm through POWER_ON to IDLE after this long.
 const POWER_ON_TIME: Duration = Duration::from_millis(200);
 
-/// A running dashboard server; stops when dropped.
-pub struct DashboardServer {
-    local_addr: SocketAddr,
-    task: JoinHandle<()>,
-}
-
-impl Drop for DashboardServer {
-    fn drop(&mut self) {
-        self.task.abort();
-    }
-}
-
-impl DashboardServer {
-    pub async fn start(bind: &str, state: SharedState) -> std::io::Result<Self> {
-        let listener = TcpListener::bind(bind).await?;
-        let local_addr = listener.local_addr()?;
-        let task = tokio::spawn(async move {
-            while let Ok((stream, _)) = listener.accept().await {
-                tokio::spawn(serve(stream, Arc::clone(&state)));
-            }
-        });
-        Ok(Self { local_addr, task })
-    }
-
-    pub fn local_addr(&self) -> SocketAddr {
-        self.local_addr
-    }
+/// Starts the dashboard server on `bind`.
+pub async fn start(bind: &str, state: SharedState) -> std::io::Result<TcpServer> {
+    TcpServer::start(bind, move |stream, _| serve(stream, Arc::clone(&state))).await
 }
 
 async fn serve(stream: TcpStream, state: SharedState) {

@@ -7,11 +7,10 @@ pub mod dashboard_server;
 pub mod fields;
 pub mod rtde_server;
 pub mod script_server;
+pub mod server;
 pub mod simulator;
 pub mod state;
 
-pub use dashboard_server::DashboardServer;
-pub use rtde_server::RtdeServer;
-pub use script_server::ScriptServer;
+pub use server::TcpServer;
 pub use simulator::{Ports, Simulator};
 pub use state::{ControllerState, SharedState};

@@ -2,50 +2,21 @@
 //! streaming at the requested frequency (`ur-interfaces.md` §2, `rtde-interop.md`).
 
 use crate::fields::{input_type, output_type};
+use crate::server::TcpServer;
 use crate::state::SharedState;
-use std::net::SocketAddr;
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
-use tokio::net::{TcpListener, TcpStream};
+use tokio::net::TcpStream;
 use tokio::sync::watch;
-use tokio::task::JoinHandle;
 use ur_rtde::{decode, encode, Direction, Package, Recipe, SetupAnswer, WarningLevel, PROTOCOL_VERSION};
 
 /// The controller version the simulator reports (an e-Series on 5.15).
 pub const CONTROLLER_VERSION: (u32, u32, u32, u32) = (5, 15, 0, 12345);
 
-/// A running RTDE server; stops when dropped.
-pub struct RtdeServer {
-    local_addr: SocketAddr,
-    tasks: Vec<JoinHandle<()>>,
-}
-
-impl Drop for RtdeServer {
-    fn drop(&mut self) {
-        self.tasks.iter().for_each(JoinHandle::abort);
-    }
-}
-
-impl RtdeServer {
-    /// Listens on `bind` (host:port; port 0 for an ephemeral one); data packages
-    /// follow the control cycles of `cycles` (see [`crate::clock`]).
-    pub async fn start(bind: &str, state: SharedState, cycles: watch::Receiver<u64>) -> std::io::Result<Self> {
-        let listener = TcpListener::bind(bind).await?;
-        let local_addr = listener.local_addr()?;
-        let accept = tokio::spawn(async move {
-            let ids = AtomicU64::new(1);
-            while let Ok((stream, _)) = listener.accept().await {
-                let id = ids.fetch_add(1, Ordering::Relaxed);
-                tokio::spawn(serve(stream, id, Arc::clone(&state), cycles.clone()));
-            }
-        });
-        Ok(Self { local_addr, tasks: vec![accept] })
-    }
-
-    pub fn local_addr(&self) -> SocketAddr {
-        self.local_addr
-    }
+/// Starts the RTDE server on `bind`; data packages follow the control cycles of
+/// `cycles` (see [`crate::clock`]).
+pub async fn start(bind: &str, state: SharedState, cycles: watch::Receiver<u64>) -> std::io::Result<TcpServer> {
+    TcpServer::start(bind, move |stream, id| serve(stream, id, Arc::clone(&state), cycles.clone())).await
 }
 
 /// One client connection.

@@ -3,46 +3,21 @@
 //! (A real controller also streams robot-state packages on these ports; clients
 //! that only upload scripts ignore them, and the simulator sends none.)
 
+use crate::server::TcpServer;
 use crate::state::SharedState;
-use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::io::AsyncReadExt;
-use tokio::net::{TcpListener, TcpStream};
-use tokio::task::JoinHandle;
+use tokio::net::TcpStream;
 use ur_rtde::modes::RuntimeState;
 
 /// A program is complete when no byte has arrived for this long (or the client
 /// closed): URScript has no length prefix.
 const QUIET: Duration = Duration::from_millis(100);
 
-/// A running script server; stops when dropped.
-pub struct ScriptServer {
-    local_addr: SocketAddr,
-    task: JoinHandle<()>,
-}
-
-impl Drop for ScriptServer {
-    fn drop(&mut self) {
-        self.task.abort();
-    }
-}
-
-impl ScriptServer {
-    pub async fn start(bind: &str, state: SharedState) -> std::io::Result<Self> {
-        let listener = TcpListener::bind(bind).await?;
-        let local_addr = listener.local_addr()?;
-        let task = tokio::spawn(async move {
-            while let Ok((stream, _)) = listener.accept().await {
-                tokio::spawn(serve(stream, Arc::clone(&state)));
-            }
-        });
-        Ok(Self { local_addr, task })
-    }
-
-    pub fn local_addr(&self) -> SocketAddr {
-        self.local_addr
-    }
+/// Starts a script port on `bind`.
+pub async fn start(bind: &str, state: SharedState) -> std::io::Result<TcpServer> {
+    TcpServer::start(bind, move |stream, _| serve(stream, Arc::clone(&state))).await
 }
 
 async fn serve(mut stream: TcpStream, state: SharedState) {

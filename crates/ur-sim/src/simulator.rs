@@ -1,7 +1,7 @@
 //! The simulator as one unit: the controller state, its clock and its servers.
 
 use crate::state::{ControllerState, SharedState};
-use crate::{clock, DashboardServer, RtdeServer, ScriptServer};
+use crate::{clock, dashboard_server, rtde_server, script_server, TcpServer};
 use std::net::SocketAddr;
 use std::sync::{Arc, Mutex};
 use tokio::task::JoinHandle;
@@ -31,9 +31,9 @@ impl Ports {
 /// A running simulator; everything stops when it is dropped.
 pub struct Simulator {
     pub state: SharedState,
-    pub rtde: RtdeServer,
-    pub dashboard: DashboardServer,
-    pub script: Vec<ScriptServer>,
+    pub rtde: TcpServer,
+    pub dashboard: TcpServer,
+    pub script: Vec<TcpServer>,
     clock: JoinHandle<()>,
 }
 
@@ -47,12 +47,12 @@ impl Simulator {
     pub async fn start(ports: &Ports) -> std::io::Result<Self> {
         let state: SharedState = Arc::new(Mutex::new(ControllerState::default()));
         let (clock, cycles) = clock::start(Arc::clone(&state));
-        let rtde = RtdeServer::start(&format!("{}:{}", ports.host, ports.rtde), Arc::clone(&state), cycles).await?;
+        let rtde = rtde_server::start(&format!("{}:{}", ports.host, ports.rtde), Arc::clone(&state), cycles).await?;
         let dashboard =
-            DashboardServer::start(&format!("{}:{}", ports.host, ports.dashboard), Arc::clone(&state)).await?;
+            dashboard_server::start(&format!("{}:{}", ports.host, ports.dashboard), Arc::clone(&state)).await?;
         let mut script = Vec::new();
         for port in &ports.script {
-            script.push(ScriptServer::start(&format!("{}:{port}", ports.host), Arc::clone(&state)).await?);
+            script.push(script_server::start(&format!("{}:{port}", ports.host), Arc::clone(&state)).await?);
         }
         Ok(Self { state, rtde, dashboard, script, clock })
     }
