@@ -242,9 +242,11 @@ pub fn calibrate(model: &Path, dataset: &Path, images: usize) -> Result<()> {
         bail!("{}: this model does not align a template (trained with --no-align)", model.display());
     };
     let dataset = Dataset::load(dataset).context("cannot load the data set")?;
-    let template = pr3_net::Estimator::load(model, tch::Device::Cpu).context("cannot load the model")?;
-    let template = template.template().expect("the model aligns");
-    let (align, _) = pr3_train::calibrate::calibrate_parallax(&dataset, template, &align, images)?;
+    // The template alone: the network's weights play no part in the fit.
+    let dir = model.join(pr3_net::checkpoint::TEMPLATE_DIR);
+    let template = pr3_align::Template::load(&dir, checkpoint.net.symmetry_order, &align)
+        .context("cannot load the model's template")?;
+    let (align, _) = pr3_train::calibrate::calibrate_parallax(&dataset, &template, &align, images)?;
     checkpoint.align = Some(align);
     pr3_net::checkpoint::write_config(model, &checkpoint).context("cannot rewrite the model config")?;
     Ok(())

@@ -50,11 +50,6 @@ impl Estimator {
         self
     }
 
-    /// The template aligned after the network, if any.
-    pub fn template(&self) -> Option<&Template> {
-        self.aligner.as_ref().map(|(t, _)| t)
-    }
-
     /// Whether template alignment runs after the network.
     pub fn aligns(&self) -> bool {
         self.aligner.is_some()
