@@ -1,5 +1,5 @@
-//! The control cycle: every 2 ms the controller clock advances and the servers may
-//! send state.
+//! The control cycle: every 2 ms the controller clock advances, the running program
+//! takes a step and the servers may send state.
 
 use crate::state::SharedState;
 use std::time::Duration;
@@ -19,7 +19,11 @@ pub fn start(state: SharedState) -> (JoinHandle<()>, watch::Receiver<u64>) {
         loop {
             tick.tick().await;
             cycle += 1;
-            state.lock().expect("state lock").timestamp = cycle as f64 * CYCLE.as_secs_f64();
+            {
+                let mut s = state.lock().expect("state lock");
+                s.timestamp = cycle as f64 * CYCLE.as_secs_f64();
+                crate::program::step(&mut s, CYCLE.as_secs_f64());
+            }
             if tx.send(cycle).is_err() {
                 return;
             }

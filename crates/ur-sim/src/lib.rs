@@ -5,6 +5,7 @@
 pub mod clock;
 pub mod dashboard_server;
 pub mod fields;
+pub mod program;
 pub mod rtde_server;
 pub mod script_server;
 pub mod server;

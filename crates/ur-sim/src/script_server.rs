@@ -3,6 +3,7 @@
 //! (A real controller also streams robot-state packages on these ports; clients
 //! that only upload scripts ignore them, and the simulator sends none.)
 
+use crate::program::Program;
 use crate::server::TcpServer;
 use crate::state::SharedState;
 use std::sync::Arc;
@@ -45,6 +46,9 @@ fn run(text: &[u8], state: &SharedState) {
     let mut s = state.lock().expect("state lock");
     if program.trim_start().starts_with("def ") && program.trim_end().ends_with("end") {
         s.runtime_state = RuntimeState::Playing;
+        s.program = Some(Program::of_script(&program));
+        s.motion = None;
+        s.outputs.insert("output_int_register_0".into(), ur_rtde::Value::Int32(1));
         s.script = Some(program);
     } else {
         // A bare statement runs as a one-line program and ends at once.

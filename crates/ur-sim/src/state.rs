@@ -35,14 +35,20 @@ pub struct ControllerState {
     pub remote_control: bool,
     /// The last URScript received on a script port.
     pub script: Option<String>,
+    /// What the running (or last) program is.
+    pub program: Option<crate::program::Program>,
+    /// The arm's motion in progress, if any.
+    pub motion: Option<crate::program::Motion>,
 }
 
 impl Default for ControllerState {
     fn default() -> Self {
+        // A ready pose: elbow up, flange pointing down, in front of the base.
+        let q = [0.0, -1.57, 1.57, -1.57, -1.57, 0.0];
         Self {
             timestamp: 0.0,
-            actual_q: [0.0, -std::f64::consts::FRAC_PI_2, 0.0, -std::f64::consts::FRAC_PI_2, 0.0, 0.0],
-            actual_tcp_pose: [0.0, -0.2329, 1.0794, 0.0, 0.0, 0.0],
+            actual_q: q,
+            actual_tcp_pose: ur_kinematics::TcpPose::from_isometry(&ur_kinematics::UR5E.forward(&q)).0,
             actual_tcp_speed: [0.0; 6],
             robot_mode: RobotMode::PowerOff,
             safety_mode: SafetyMode::Normal,
@@ -57,6 +63,8 @@ impl Default for ControllerState {
             protective_stop_at: None,
             remote_control: true,
             script: None,
+            program: None,
+            motion: None,
         }
     }
 }

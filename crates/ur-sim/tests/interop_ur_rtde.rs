@@ -139,3 +139,92 @@ r.disconnect()
     assert_eq!(numbers(&line("modes")), vec![5.0, 1.0, 1.0]);
     assert_eq!(numbers(&line("bits")), vec![1.0]);
 }
+
+/// A simulator on `host` with the arm powered and its brakes released.
+async fn running_sim(host: &str) -> Simulator {
+    let sim = Simulator::start(&Ports::standard(host)).await.unwrap_or_else(|e| panic!("ports on {host}: {e}"));
+    sim.state.lock().unwrap().robot_mode = RobotMode::Running;
+    sim
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn ur_rtde_control_interface_moves_the_simulated_arm() {
+    let host = "127.0.0.44";
+    let sim = running_sim(host).await;
+    let start = sim.state.lock().unwrap().actual_tcp_pose;
+    let target = [start[0] + 0.03, start[1] - 0.02, start[2] - 0.05, start[3], start[4], start[5]];
+    let script = format!(
+        r#"
+import time, rtde_control
+c = rtde_control.RTDEControlInterface("{host}")
+t0 = time.time()
+print("moveL", int(c.moveL({target:?}, 0.25, 1.2)), time.time() - t0)
+c.stopScript()
+c.disconnect()
+"#
+    );
+    let out = tokio::task::spawn_blocking(move || run_python(&script)).await.unwrap();
+    let line = out.lines().find(|l| l.starts_with("moveL")).unwrap_or_else(|| panic!("{out}"));
+    let fields = numbers(&line["moveL".len()..]);
+    assert_eq!(fields[0], 1.0, "moveL returned false: {out}");
+    // 0.0616 m at 0.25 m/s: about a quarter of a second, not instantly.
+    assert!(fields[1] > 0.2, "moveL took {} s", fields[1]);
+    let s = sim.state.lock().unwrap();
+    let (dp, da) = ur_kinematics::TcpPose(s.actual_tcp_pose).error_to(&ur_kinematics::TcpPose(target));
+    assert!(dp < 1e-4 && da < 1e-3, "reached within {dp} m, {da} rad");
+    assert_eq!(s.runtime_state, ur_rtde::modes::RuntimeState::Stopped, "stopScript ended the program");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_protective_stop_mid_move_makes_ur_rtde_move_l_return_false() {
+    let host = "127.0.0.45";
+    let sim = running_sim(host).await;
+    let start = sim.state.lock().unwrap().actual_tcp_pose;
+    let target = [start[0], start[1], start[2] - 0.1, start[3], start[4], start[5]];
+    let script = format!(
+        r#"
+import rtde_control
+c = rtde_control.RTDEControlInterface("{host}")
+print("moveL", int(c.moveL({target:?}, 0.1, 1.2)))
+c.disconnect()
+"#
+    );
+    let python = tokio::task::spawn_blocking(move || run_python(&script));
+    // Stop the arm once it is on its way.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(20);
+    loop {
+        {
+            let mut s = sim.state.lock().unwrap();
+            if s.motion.is_some() && (s.actual_tcp_pose[2] - start[2]).abs() > 0.01 {
+                s.protective_stop();
+                break;
+            }
+        }
+        assert!(std::time::Instant::now() < deadline, "the move never started");
+        tokio::time::sleep(std::time::Duration::from_millis(2)).await;
+    }
+    let out = python.await.unwrap();
+    assert!(out.lines().any(|l| l.trim() == "moveL 0"), "moveL did not return false:\n{out}");
+    let z = sim.state.lock().unwrap().actual_tcp_pose[2];
+    assert!((z - target[2]).abs() > 0.05, "the arm went on after the stop (z {z})");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_second_ur_rtde_control_client_is_refused() {
+    let host = "127.0.0.46";
+    let _sim = running_sim(host).await;
+    let script = format!(
+        r#"
+import rtde_control
+first = rtde_control.RTDEControlInterface("{host}")
+try:
+    second = rtde_control.RTDEControlInterface("{host}")
+    print("second connected")
+except RuntimeError as e:
+    print("refused:", str(e).splitlines()[0])
+first.disconnect()
+"#
+    );
+    let out = tokio::task::spawn_blocking(move || run_python(&script)).await.unwrap();
+    assert!(out.contains("refused:") && out.contains("already in use"), "{out}");
+}
