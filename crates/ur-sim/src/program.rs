@@ -25,15 +25,71 @@ pub enum Program {
     Other,
 }
 
-/// A motion in progress.
+/// The controller's limits on commanded speed and acceleration (UR5e; ur_rtde
+/// validates the same ranges).
+const MAX_TOOL_SPEED: f64 = 3.0;
+const MAX_TOOL_ACCEL: f64 = 150.0;
+const MAX_JOINT_SPEED: f64 = std::f64::consts::PI;
+const MAX_JOINT_ACCEL: f64 = 40.0;
+
+/// A motion in progress: a straight line in tool space (moveL) or joint space
+/// (moveJ), timed by a trapezoidal speed profile.
 #[derive(Debug, Clone)]
 pub struct Motion {
     from_pose: Isometry3<f64>,
     to_pose: Isometry3<f64>,
     from_q: [f64; 6],
     to_q: Option<[f64; 6]>,
-    duration: f64,
+    profile: Trapezoid,
     elapsed: f64,
+}
+
+/// Accelerate at `a` to `v`, cruise, decelerate at `a`, over `distance` (a
+/// triangle when the distance is too short to reach `v`).
+#[derive(Debug, Clone, Copy)]
+struct Trapezoid {
+    distance: f64,
+    v: f64,
+    a: f64,
+}
+
+impl Trapezoid {
+    fn new(distance: f64, v: f64, a: f64, v_max: f64, a_max: f64) -> Self {
+        Self { distance, v: v.clamp(1e-6, v_max), a: a.clamp(1e-6, a_max) }
+    }
+
+    /// The peak speed actually reached.
+    fn peak(&self) -> f64 {
+        self.v.min((self.distance * self.a).sqrt())
+    }
+
+    fn duration(&self) -> f64 {
+        if self.distance <= 0.0 {
+            return 0.0;
+        }
+        let peak = self.peak();
+        let ramp = peak / self.a;
+        ramp * 2.0 + (self.distance - peak * ramp) / peak
+    }
+
+    /// The fraction of the distance covered after `t` seconds.
+    fn fraction(&self, t: f64) -> f64 {
+        let total = self.duration();
+        if total <= 0.0 || t >= total {
+            return 1.0;
+        }
+        let peak = self.peak();
+        let ramp = peak / self.a;
+        let covered = if t < ramp {
+            0.5 * self.a * t * t
+        } else if t < total - ramp {
+            0.5 * peak * ramp + peak * (t - ramp)
+        } else {
+            let left = total - t;
+            self.distance - 0.5 * self.a * left * left
+        };
+        (covered / self.distance).clamp(0.0, 1.0)
+    }
 }
 
 impl Program {
@@ -80,8 +136,9 @@ pub fn step(s: &mut ControllerState, dt: f64) {
             s.motion = Some(motion);
             return;
         }
-        motion.elapsed = (motion.elapsed + dt).min(motion.duration);
-        let a = if motion.duration > 0.0 { motion.elapsed / motion.duration } else { 1.0 };
+        let duration = motion.profile.duration();
+        motion.elapsed = (motion.elapsed + dt).min(duration);
+        let a = motion.profile.fraction(motion.elapsed);
         match motion.to_q {
             Some(to_q) => {
                 for j in 0..6 {
@@ -106,7 +163,7 @@ pub fn step(s: &mut ControllerState, dt: f64) {
                 }
             }
         }
-        if motion.elapsed >= motion.duration {
+        if motion.elapsed >= duration {
             s.actual_tcp_speed = [0.0; 6];
             set_state_word(s, 2);
         } else {
@@ -128,28 +185,46 @@ pub fn step(s: &mut ControllerState, dt: f64) {
         _ if state_word != 1 => {}
         MOVEL | MOVEJ => {
             let args = double_inputs(s, 0, 8);
-            let speed = args[6].max(1e-6);
+            let (speed, accel) = (args[6], args[7]);
             let from_pose = TcpPose(s.actual_tcp_pose).to_isometry();
             let motion = if command == MOVEL {
                 let to_pose = TcpPose([args[0], args[1], args[2], args[3], args[4], args[5]]).to_isometry();
                 let distance = (to_pose.translation.vector - from_pose.translation.vector).norm();
-                Motion { from_pose, to_pose, from_q: s.actual_q, to_q: None, duration: distance / speed, elapsed: 0.0 }
+                let profile = Trapezoid::new(distance, speed, accel, MAX_TOOL_SPEED, MAX_TOOL_ACCEL);
+                Motion { from_pose, to_pose, from_q: s.actual_q, to_q: None, profile, elapsed: 0.0 }
             } else {
                 let to_q = [args[0], args[1], args[2], args[3], args[4], args[5]];
+                // The joint that moves farthest sets the pace; the others follow in step.
                 let largest = to_q.iter().zip(&s.actual_q).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
                 let to_pose = UR5E.forward(&to_q);
-                Motion {
-                    from_pose,
-                    to_pose,
-                    from_q: s.actual_q,
-                    to_q: Some(to_q),
-                    duration: largest / speed,
-                    elapsed: 0.0,
-                }
+                let profile = Trapezoid::new(largest, speed, accel, MAX_JOINT_SPEED, MAX_JOINT_ACCEL);
+                Motion { from_pose, to_pose, from_q: s.actual_q, to_q: Some(to_q), profile, elapsed: 0.0 }
             };
             s.motion = Some(motion);
         }
         // Commands the simulator does not model are acknowledged as done.
         _ => set_state_word(s, 2),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Trapezoid;
+
+    #[test]
+    fn trapezoid_and_triangle_profiles() {
+        // 0.1 m at 0.25 m/s, 1.2 m/s²: ramps of 0.208 s cover 0.052 m, cruise 0.192 s.
+        let p = Trapezoid::new(0.1, 0.25, 1.2, 3.0, 150.0);
+        let ramp = 0.25 / 1.2;
+        assert!((p.duration() - (2.0 * ramp + (0.1 - 0.25 * ramp) / 0.25)).abs() < 1e-12);
+        assert!((p.fraction(ramp) * 0.1 - 0.5 * 1.2 * ramp * ramp).abs() < 1e-12);
+        assert_eq!(p.fraction(p.duration()), 1.0);
+        assert!(p.fraction(0.5 * p.duration()) > 0.49 && p.fraction(0.5 * p.duration()) < 0.51);
+        // Too short to reach the speed: a triangle of 2·sqrt(d/a).
+        let t = Trapezoid::new(0.01, 1.0, 1.0, 3.0, 150.0);
+        assert!((t.duration() - 2.0 * (0.01f64 / 1.0).sqrt()).abs() < 1e-12);
+        // Speeds beyond the controller's limit are clamped to it.
+        let fast = Trapezoid::new(1.0, 10.0, 150.0, 3.0, 150.0);
+        assert!((fast.peak() - 3.0).abs() < 1e-12);
     }
 }

@@ -167,8 +167,8 @@ c.disconnect()
     let line = out.lines().find(|l| l.starts_with("moveL")).unwrap_or_else(|| panic!("{out}"));
     let fields = numbers(&line["moveL".len()..]);
     assert_eq!(fields[0], 1.0, "moveL returned false: {out}");
-    // 0.0616 m at 0.25 m/s: about a quarter of a second, not instantly.
-    assert!(fields[1] > 0.2, "moveL took {} s", fields[1]);
+    // 0.0616 m at 0.25 m/s with 1.2 m/s² ramps: d/v + v/a = 0.455 s, not instantly.
+    assert!(fields[1] > 0.44 && fields[1] < 2.0, "moveL took {} s", fields[1]);
     let s = sim.state.lock().unwrap();
     let (dp, da) = ur_kinematics::TcpPose(s.actual_tcp_pose).error_to(&ur_kinematics::TcpPose(target));
     assert!(dp < 1e-4 && da < 1e-3, "reached within {dp} m, {da} rad");
