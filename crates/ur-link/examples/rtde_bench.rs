@@ -104,4 +104,37 @@ async fn main() {
         received as f64 / wall,
         100.0 * cpu / wall
     );
+    drop(session);
+
+    // State-to-watch latency: from the control cycle a package belongs to (its
+    // controller timestamp, on the simulator's clock) to the receive loop's watch
+    // channel showing it.
+    let (mut rx, task) = ur_link::spawn_receiver(RtdeConfig::orchestrator(&sim.rtde_addr().to_string(), 500.0));
+    let mut latencies = Vec::new();
+    let until = Instant::now() + Duration::from_secs_f64(seconds.min(10.0));
+    while Instant::now() < until {
+        if rx.changed().await.is_err() {
+            break;
+        }
+        let seen = Instant::now();
+        let stamp = rx.borrow().sample.as_ref().and_then(|s| match s.get("timestamp") {
+            Some(Value::Double(t)) => Some(*t),
+            _ => None,
+        });
+        if let Some(t) = stamp {
+            // Cycle k (timestamp 2k ms) ran (k − 1) × 2 ms after the clock started.
+            let cycle_at = sim.started + Duration::from_secs_f64((t - 0.002).max(0.0));
+            latencies.push(seen.saturating_duration_since(cycle_at).as_secs_f64() * 1e3);
+        }
+    }
+    task.abort();
+    latencies.sort_by(f64::total_cmp);
+    let at = |q: f64| latencies[((latencies.len() - 1) as f64 * q) as usize];
+    println!(
+        "state-to-watch latency over {} packages: median {:.3} ms, p99 {:.3} ms, max {:.3} ms (includes the simulator's own cycle-to-send time)",
+        latencies.len(),
+        at(0.5),
+        at(0.99),
+        latencies[latencies.len() - 1]
+    );
 }

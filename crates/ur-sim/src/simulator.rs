@@ -31,6 +31,9 @@ impl Ports {
 /// A running simulator; everything stops when it is dropped.
 pub struct Simulator {
     pub state: SharedState,
+    /// When control cycle 1 ran (timestamp 0.002): the controller clock's origin in
+    /// this process's time, for latency measurements.
+    pub started: std::time::Instant,
     pub rtde: TcpServer,
     pub dashboard: TcpServer,
     pub script: Vec<TcpServer>,
@@ -46,6 +49,7 @@ impl Drop for Simulator {
 impl Simulator {
     pub async fn start(ports: &Ports) -> std::io::Result<Self> {
         let state: SharedState = Arc::new(Mutex::new(ControllerState::default()));
+        let started = std::time::Instant::now();
         let (clock, cycles) = clock::start(Arc::clone(&state));
         let rtde = rtde_server::start(&format!("{}:{}", ports.host, ports.rtde), Arc::clone(&state), cycles).await?;
         let dashboard =
@@ -54,7 +58,7 @@ impl Simulator {
         for port in &ports.script {
             script.push(script_server::start(&format!("{}:{port}", ports.host), Arc::clone(&state)).await?);
         }
-        Ok(Self { state, rtde, dashboard, script, clock })
+        Ok(Self { state, started, rtde, dashboard, script, clock })
     }
 
     pub fn rtde_addr(&self) -> SocketAddr {
