@@ -7,6 +7,7 @@
 //! big-endian. Request and reply share a type letter, so decoding needs to know which
 //! way a package travels ([`Direction`]).
 
+pub mod control_program;
 mod error;
 mod frame;
 pub mod modes;

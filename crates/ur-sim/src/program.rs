@@ -1,9 +1,10 @@
 //! The program running on the simulated controller, stepped every control cycle.
 //!
-//! So far one program is understood: the control script that `ur_rtde` uploads
-//! (`def rtde_control(): … end`), by its register protocol (`ur-interfaces.md`
-//! §8.3): `input_int_register_0` carries a command, `output_int_register_0` the
-//! script's state (1 ready, 2 done); the client clears the command with 0.
+//! Two programs are understood, by their register protocols: the control script that
+//! `ur_rtde` uploads (`def rtde_control(): … end`, `ur-interfaces.md` §8.3:
+//! `input_int_register_0` carries a command, `output_int_register_0` the script's
+//! state, 1 ready, 2 done) and the project's own `def pr3_control(): … end`
+//! (module [`pr3`]).
 
 use crate::state::ControllerState;
 use nalgebra::Isometry3;
@@ -21,6 +22,8 @@ const STOP_SCRIPT: i32 = 255;
 pub enum Program {
     /// ur_rtde's control script.
     UrRtdeControl,
+    /// The project's own control program (registers 24-47, watchdog).
+    Pr3Control,
     /// Any other program: it "runs" but does nothing the simulator models.
     Other,
 }
@@ -97,6 +100,8 @@ impl Program {
     pub fn of_script(text: &str) -> Self {
         if text.contains("def rtde_control():") {
             Self::UrRtdeControl
+        } else if text.contains("def pr3_control():") {
+            Self::Pr3Control
         } else {
             Self::Other
         }
@@ -125,57 +130,102 @@ fn set_state_word(s: &mut ControllerState, word: i32) {
 
 /// Advances the running program by one cycle of `dt` seconds.
 pub fn step(s: &mut ControllerState, dt: f64) {
-    if s.runtime_state != RuntimeState::Playing || s.program != Some(Program::UrRtdeControl) {
+    if s.runtime_state != RuntimeState::Playing {
         return;
     }
-    if let Some(mut motion) = s.motion.take() {
-        if !s.safety_mode.allows_motion() || s.robot_mode != RobotMode::Running {
-            // A protective or emergency stop halts the arm where it is; without power
-            // and released brakes it does not move at all.
-            s.actual_tcp_speed = [0.0; 6];
-            s.motion = Some(motion);
-            return;
-        }
-        let duration = motion.profile.duration();
-        motion.elapsed = (motion.elapsed + dt).min(duration);
-        let a = motion.profile.fraction(motion.elapsed);
-        match motion.to_q {
-            Some(to_q) => {
-                for j in 0..6 {
-                    s.actual_q[j] = motion.from_q[j] + a * (to_q[j] - motion.from_q[j]);
-                }
-                s.actual_tcp_pose = TcpPose::from_isometry(&UR5E.forward(&s.actual_q)).0;
+    match s.program {
+        Some(Program::UrRtdeControl) => step_ur_rtde(s, dt),
+        Some(Program::Pr3Control) => step_pr3(s, dt),
+        _ => {}
+    }
+}
+
+/// Where the arm's motion stands after one cycle.
+enum Progress {
+    Idle,
+    Moving,
+    Done,
+    /// The path left the workspace (no inverse kinematics solution).
+    Failed,
+}
+
+/// Moves the arm along `s.motion` for `dt`; a protective or emergency stop holds it
+/// where it is, and without power and released brakes it does not move at all.
+fn advance(s: &mut ControllerState, dt: f64) -> Progress {
+    let Some(mut motion) = s.motion.take() else { return Progress::Idle };
+    if !s.safety_mode.allows_motion() || s.robot_mode != RobotMode::Running {
+        s.actual_tcp_speed = [0.0; 6];
+        s.motion = Some(motion);
+        return Progress::Moving;
+    }
+    let duration = motion.profile.duration();
+    motion.elapsed = (motion.elapsed + dt).min(duration);
+    let a = motion.profile.fraction(motion.elapsed);
+    match motion.to_q {
+        Some(to_q) => {
+            for (j, q) in s.actual_q.iter_mut().enumerate() {
+                *q = motion.from_q[j] + a * (to_q[j] - motion.from_q[j]);
             }
-            None => {
-                let pose = motion.from_pose.lerp_slerp(&motion.to_pose, a);
-                match UR5E.inverse_nearest(&pose, &s.actual_q) {
-                    Ok(q) => {
-                        s.actual_q = q;
-                        s.actual_tcp_pose = TcpPose::from_isometry(&pose).0;
-                    }
-                    Err(_) => {
-                        // The path leaves the workspace: the program stops, as a real
-                        // script does on an inverse-kinematics failure.
-                        s.runtime_state = RuntimeState::Stopped;
-                        set_state_word(s, 0);
-                        return;
-                    }
+            s.actual_tcp_pose = TcpPose::from_isometry(&UR5E.forward(&s.actual_q)).0;
+        }
+        None => {
+            let pose = motion.from_pose.lerp_slerp(&motion.to_pose, a);
+            match UR5E.inverse_nearest(&pose, &s.actual_q) {
+                Ok(q) => {
+                    s.actual_q = q;
+                    s.actual_tcp_pose = TcpPose::from_isometry(&pose).0;
                 }
+                Err(_) => return Progress::Failed,
             }
         }
-        if motion.elapsed >= duration {
-            s.actual_tcp_speed = [0.0; 6];
-            set_state_word(s, 2);
-        } else {
-            s.motion = Some(motion);
+    }
+    if motion.elapsed >= duration {
+        s.actual_tcp_speed = [0.0; 6];
+        Progress::Done
+    } else {
+        s.motion = Some(motion);
+        Progress::Moving
+    }
+}
+
+/// Starts a linear (tool space) or joint move to `target` at speed `v`,
+/// acceleration `a` (m/s, m/s² or rad/s, rad/s²).
+fn start_motion(s: &mut ControllerState, linear: bool, target: [f64; 6], v: f64, a: f64) {
+    let from_pose = TcpPose(s.actual_tcp_pose).to_isometry();
+    let motion = if linear {
+        let to_pose = TcpPose(target).to_isometry();
+        let distance = (to_pose.translation.vector - from_pose.translation.vector).norm();
+        let profile = Trapezoid::new(distance, v, a, MAX_TOOL_SPEED, MAX_TOOL_ACCEL);
+        Motion { from_pose, to_pose, from_q: s.actual_q, to_q: None, profile, elapsed: 0.0 }
+    } else {
+        // The joint that moves farthest sets the pace; the others follow in step.
+        let largest = target.iter().zip(&s.actual_q).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+        let to_pose = UR5E.forward(&target);
+        let profile = Trapezoid::new(largest, v, a, MAX_JOINT_SPEED, MAX_JOINT_ACCEL);
+        Motion { from_pose, to_pose, from_q: s.actual_q, to_q: Some(target), profile, elapsed: 0.0 }
+    };
+    s.motion = Some(motion);
+}
+
+fn six(v: &[f64]) -> [f64; 6] {
+    [v[0], v[1], v[2], v[3], v[4], v[5]]
+}
+
+/// ur_rtde's control script: `input_int_register_0` = command, doubles 0..7 = target,
+/// speed, acceleration; `output_int_register_0` = 1 ready, 2 done.
+fn step_ur_rtde(s: &mut ControllerState, dt: f64) {
+    match advance(s, dt) {
+        Progress::Moving => return,
+        Progress::Done => return set_state_word(s, 2),
+        Progress::Failed => {
+            // As a real script does on an inverse-kinematics failure: it stops.
+            s.runtime_state = RuntimeState::Stopped;
+            return set_state_word(s, 0);
         }
-        return;
+        Progress::Idle => {}
     }
     let command = int_input(s, "input_int_register_0");
-    let state_word = match s.outputs.get("output_int_register_0") {
-        Some(Value::Int32(v)) => *v,
-        _ => 0,
-    };
+    let state_word = int_output(s, "output_int_register_0");
     match command {
         0 => set_state_word(s, 1),
         STOP_SCRIPT => {
@@ -185,27 +235,74 @@ pub fn step(s: &mut ControllerState, dt: f64) {
         _ if state_word != 1 => {}
         MOVEL | MOVEJ => {
             let args = double_inputs(s, 0, 8);
-            let (speed, accel) = (args[6], args[7]);
-            let from_pose = TcpPose(s.actual_tcp_pose).to_isometry();
-            let motion = if command == MOVEL {
-                let to_pose = TcpPose([args[0], args[1], args[2], args[3], args[4], args[5]]).to_isometry();
-                let distance = (to_pose.translation.vector - from_pose.translation.vector).norm();
-                let profile = Trapezoid::new(distance, speed, accel, MAX_TOOL_SPEED, MAX_TOOL_ACCEL);
-                Motion { from_pose, to_pose, from_q: s.actual_q, to_q: None, profile, elapsed: 0.0 }
-            } else {
-                let to_q = [args[0], args[1], args[2], args[3], args[4], args[5]];
-                // The joint that moves farthest sets the pace; the others follow in step.
-                let largest = to_q.iter().zip(&s.actual_q).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-                let to_pose = UR5E.forward(&to_q);
-                let profile = Trapezoid::new(largest, speed, accel, MAX_JOINT_SPEED, MAX_JOINT_ACCEL);
-                Motion { from_pose, to_pose, from_q: s.actual_q, to_q: Some(to_q), profile, elapsed: 0.0 }
-            };
-            s.motion = Some(motion);
+            start_motion(s, command == MOVEL, six(&args), args[6], args[7]);
         }
         // Commands the simulator does not model are acknowledged as done.
         _ => set_state_word(s, 2),
     }
 }
+
+/// The project's own control program (`ur_link::control`, `pr3_control.script`),
+/// by its register protocol (module [`pr3`]).
+fn step_pr3(s: &mut ControllerState, dt: f64) {
+    use pr3::*;
+    let watchdog = int_input(s, IN_WATCHDOG);
+    if watchdog != s.pr3_watchdog.0 {
+        s.pr3_watchdog = (watchdog, s.timestamp);
+    }
+    if s.motion.is_some() && s.timestamp - s.pr3_watchdog.1 > WATCHDOG_TIMEOUT_S {
+        // The client went quiet during a move: the program reports it and halts.
+        s.motion = None;
+        s.actual_tcp_speed = [0.0; 6];
+        set_int(s, OUT_STATE, STATE_WATCHDOG);
+        s.runtime_state = RuntimeState::Stopped;
+        return;
+    }
+    match advance(s, dt) {
+        Progress::Moving => return,
+        Progress::Done => return set_int(s, OUT_STATE, STATE_DONE),
+        // An unreachable path halts the program, as on a real controller.
+        Progress::Failed => {
+            s.runtime_state = RuntimeState::Stopped;
+            return;
+        }
+        Progress::Idle => {}
+    }
+    let command = int_input(s, IN_COMMAND);
+    let sequence = int_input(s, IN_SEQUENCE);
+    if command == CMD_NONE || sequence == int_output(s, OUT_SEQUENCE) {
+        return;
+    }
+    // A new command: its sequence number differs from the last one acknowledged.
+    set_int(s, OUT_SEQUENCE, sequence);
+    match command {
+        CMD_MOVEL | CMD_MOVEJ => {
+            let args: Vec<f64> = (IN_TARGET_FIRST..IN_TARGET_FIRST + 8)
+                .map(|i| match s.inputs.get(&format!("input_double_register_{i}")) {
+                    Some(Value::Double(v)) => *v,
+                    _ => 0.0,
+                })
+                .collect();
+            set_int(s, OUT_STATE, STATE_MOVING);
+            start_motion(s, command == CMD_MOVEL, six(&args), args[6], args[7]);
+        }
+        CMD_STOP => set_int(s, OUT_STATE, STATE_DONE),
+        _ => set_int(s, OUT_STATE, STATE_UNKNOWN_COMMAND),
+    }
+}
+
+fn int_output(s: &ControllerState, name: &str) -> i32 {
+    match s.outputs.get(name) {
+        Some(Value::Int32(v)) => *v,
+        _ => 0,
+    }
+}
+
+fn set_int(s: &mut ControllerState, name: &str, value: i32) {
+    s.outputs.insert(name.into(), Value::Int32(value));
+}
+
+pub use ur_rtde::control_program as pr3;
 
 #[cfg(test)]
 mod tests {

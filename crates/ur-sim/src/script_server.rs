@@ -49,6 +49,8 @@ fn run(text: &[u8], state: &SharedState) {
         s.program = Some(Program::of_script(&program));
         s.motion = None;
         s.outputs.insert("output_int_register_0".into(), ur_rtde::Value::Int32(1));
+        s.outputs.insert(crate::program::pr3::OUT_STATE.into(), ur_rtde::Value::Int32(crate::program::pr3::STATE_IDLE));
+        s.pr3_watchdog.1 = s.timestamp;
         s.script = Some(program);
     } else {
         // A bare statement runs as a one-line program and ends at once.

@@ -39,6 +39,8 @@ pub struct ControllerState {
     pub program: Option<crate::program::Program>,
     /// The arm's motion in progress, if any.
     pub motion: Option<crate::program::Motion>,
+    /// The control program's watchdog register: last value seen and when it changed.
+    pub pr3_watchdog: (i32, f64),
 }
 
 impl Default for ControllerState {
@@ -65,6 +67,7 @@ impl Default for ControllerState {
             script: None,
             program: None,
             motion: None,
+            pr3_watchdog: (0, 0.0),
         }
     }
 }

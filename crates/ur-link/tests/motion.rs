@@ -1,0 +1,143 @@
+//! The motion API through the project's control program, on the simulator.
+
+use std::time::{Duration, Instant};
+use ur_kinematics::TcpPose;
+use ur_link::script::send_program;
+use ur_link::{MotionClient, MotionError, RtdeConfig, RtdeSession, Tolerance, CONTROL_PROGRAM};
+use ur_rtde::control_program as reg;
+use ur_rtde::modes::{RobotMode, RuntimeState};
+use ur_rtde::Value;
+use ur_sim::{Ports, Simulator};
+
+const T: Duration = Duration::from_secs(10);
+
+/// A powered simulator running the control program, and a motion client.
+async fn ready() -> (Simulator, MotionClient) {
+    let sim = Simulator::start(&Ports::ephemeral()).await.unwrap();
+    sim.state.lock().unwrap().robot_mode = RobotMode::Running;
+    send_program(&sim.script_addr().to_string(), CONTROL_PROGRAM, T).await.unwrap();
+    let deadline = Instant::now() + T;
+    while sim.state.lock().unwrap().runtime_state != RuntimeState::Playing {
+        assert!(Instant::now() < deadline, "the control program never started");
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    let client = MotionClient::connect(&sim.rtde_addr().to_string(), T).await.unwrap();
+    (sim, client)
+}
+
+fn offset(p: TcpPose, dx: f64, dy: f64, dz: f64) -> TcpPose {
+    let [x, y, z, rx, ry, rz] = p.0;
+    TcpPose([x + dx, y + dy, z + dz, rx, ry, rz])
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_inspection_sequence_reaches_every_pose() {
+    let (sim, mut client) = ready().await;
+    let home = client.tcp_pose();
+    let tol = Tolerance::default();
+    // Ten viewpoints around the start, as an inspection would visit them.
+    for i in 0..10 {
+        let a = i as f64 * std::f64::consts::TAU / 10.0;
+        let target = offset(home, 0.05 * a.cos(), 0.05 * a.sin(), -0.02 * (i % 3) as f64);
+        client.move_l(target, 1.0, 4.0, tol, T).await.unwrap();
+        let (dp, da) = TcpPose(sim.state.lock().unwrap().actual_tcp_pose).error_to(&target);
+        assert!(dp < tol.position_m && da < tol.angle_rad, "pose {i}: {dp} m, {da} rad");
+    }
+    // And a joint move.
+    let mut q = client.joints();
+    q[0] += 0.1;
+    client.move_j(q, 1.0, 4.0, tol, T).await.unwrap();
+    assert!((sim.state.lock().unwrap().actual_q[0] - q[0]).abs() < 1e-9);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_protective_stop_ends_the_move_with_its_error() {
+    let (sim, mut client) = ready().await;
+    let target = offset(client.tcp_pose(), 0.0, 0.0, -0.1);
+    let state = std::sync::Arc::clone(&sim.state);
+    let stopper = tokio::spawn(async move {
+        loop {
+            tokio::time::sleep(Duration::from_millis(5)).await;
+            let mut s = state.lock().unwrap();
+            if s.motion.is_some() {
+                s.protective_stop();
+                return;
+            }
+        }
+    });
+    let started = Instant::now();
+    let err = client.move_l(target, 0.1, 1.0, Tolerance::default(), T).await.unwrap_err();
+    stopper.await.unwrap();
+    assert!(matches!(err, MotionError::ProtectiveStop { .. }), "{err}");
+    assert!(started.elapsed() < Duration::from_secs(2), "took {:?}", started.elapsed());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_stopped_program_and_an_unpowered_arm_are_errors() {
+    let (sim, mut client) = ready().await;
+    let target = offset(client.tcp_pose(), 0.0, 0.05, 0.0);
+    let state = std::sync::Arc::clone(&sim.state);
+    let stopper = tokio::spawn(async move {
+        loop {
+            tokio::time::sleep(Duration::from_millis(5)).await;
+            let mut s = state.lock().unwrap();
+            if s.motion.is_some() {
+                // As the dashboard `stop` does.
+                s.runtime_state = RuntimeState::Stopped;
+                return;
+            }
+        }
+    });
+    let err = client.move_l(target, 0.1, 1.0, Tolerance::default(), T).await.unwrap_err();
+    stopper.await.unwrap();
+    assert!(matches!(err, MotionError::ProgramStopped(RuntimeState::Stopped)), "{err}");
+    // Now the program is not running at all: refused before anything is sent.
+    let err = client.move_l(target, 0.1, 1.0, Tolerance::default(), T).await.unwrap_err();
+    assert!(matches!(err, MotionError::ProgramNotRunning(_)), "{err}");
+
+    sim.state.lock().unwrap().robot_mode = RobotMode::PowerOff;
+    let mut other = MotionClient::connect(&sim.rtde_addr().to_string(), T).await;
+    // The first client still owns the inputs.
+    assert!(other.as_ref().err().is_some_and(|e| e.to_string().contains("IN_USE")));
+    drop(client);
+    let deadline = Instant::now() + T;
+    while other.is_err() && Instant::now() < deadline {
+        tokio::time::sleep(Duration::from_millis(20)).await;
+        other = MotionClient::connect(&sim.rtde_addr().to_string(), T).await;
+    }
+    let err = other.unwrap().move_l(target, 0.1, 1.0, Tolerance::default(), T).await.unwrap_err();
+    assert!(matches!(err, MotionError::NotReady(RobotMode::PowerOff)), "{err}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_silent_client_trips_the_watchdog_and_the_program_halts() {
+    let sim = Simulator::start(&Ports::ephemeral()).await.unwrap();
+    sim.state.lock().unwrap().robot_mode = RobotMode::Running;
+    send_program(&sim.script_addr().to_string(), CONTROL_PROGRAM, T).await.unwrap();
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    // A raw session that sends one move command, then nothing.
+    let mut cfg = RtdeConfig::orchestrator(&sim.rtde_addr().to_string(), 125.0);
+    let mut names = vec![reg::IN_COMMAND.to_string(), reg::IN_SEQUENCE.to_string(), reg::IN_WATCHDOG.to_string()];
+    names.extend(reg::target_registers());
+    cfg.inputs = vec![names];
+    let mut session = RtdeSession::connect(&cfg).await.unwrap();
+    let mut target = sim.state.lock().unwrap().actual_tcp_pose;
+    target[2] -= 0.2;
+    let mut values = vec![Value::Int32(reg::CMD_MOVEL), Value::Int32(1), Value::Int32(1)];
+    values.extend(target.iter().chain(&[0.05, 1.0]).map(|x| Value::Double(*x)));
+    session.send_inputs(0, &values).await.unwrap();
+    let deadline = Instant::now() + Duration::from_secs(3);
+    loop {
+        {
+            let s = sim.state.lock().unwrap();
+            if s.runtime_state == RuntimeState::Stopped {
+                assert_eq!(s.outputs.get(reg::OUT_STATE), Some(&Value::Int32(reg::STATE_WATCHDOG)));
+                assert!(s.motion.is_none(), "the arm stopped");
+                assert!((s.actual_tcp_pose[2] - target[2]).abs() > 0.15, "it did not go on to the target");
+                break;
+            }
+        }
+        assert!(Instant::now() < deadline, "the watchdog never tripped");
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+}
