@@ -39,7 +39,12 @@ async fn main() {
         let (dp, da) = TcpPose(sim.state.lock().unwrap().actual_tcp_pose).error_to(&target);
         worst_m = worst_m.max(dp);
         worst_rad = worst_rad.max(da);
-        println!("pose {i}: reached in {:.3} s, residual {:.2e} m, {:.2e}°", t0.elapsed().as_secs_f64(), dp, da.to_degrees());
+        println!(
+            "pose {i}: reached in {:.3} s, residual {:.2e} m, {:.2e}°",
+            t0.elapsed().as_secs_f64(),
+            dp,
+            da.to_degrees()
+        );
     }
     println!(
         "10 poses in {:.2} s; worst residual {:.2e} m, {:.2e}° (tolerance {} m, {}°)",

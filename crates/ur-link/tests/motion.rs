@@ -141,3 +141,24 @@ async fn a_silent_client_trips_the_watchdog_and_the_program_halts() {
         tokio::time::sleep(Duration::from_millis(10)).await;
     }
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_cut_connection_ends_the_move_with_an_error() {
+    let (sim, mut client) = ready().await;
+    let target = offset(client.tcp_pose(), 0.0, 0.0, -0.1);
+    let state = std::sync::Arc::clone(&sim.state);
+    let cutter = tokio::spawn(async move {
+        loop {
+            tokio::time::sleep(Duration::from_millis(5)).await;
+            let mut s = state.lock().unwrap();
+            if s.motion.is_some() {
+                s.drop_connections();
+                return;
+            }
+        }
+    });
+    let err = client.move_l(target, 0.1, 1.0, Tolerance::default(), T).await.unwrap_err();
+    cutter.await.unwrap();
+    assert!(matches!(err, MotionError::Rtde(_)), "{err}");
+    assert!(err.to_string().contains("closed"), "{err}");
+}

@@ -138,3 +138,35 @@ async fn nothing_listening_fails_within_the_timeout() {
     assert!(matches!(err, RtdeError::Io { .. }), "{err}");
     assert!(started.elapsed() < Duration::from_secs(3));
 }
+
+#[tokio::test]
+async fn a_dropped_connection_is_reestablished() {
+    let (server, state) = sim().await;
+    let (rx, task) = spawn_receiver(RtdeConfig::orchestrator(&server.rtde_addr().to_string(), 500.0));
+    let mut rx2 = rx.clone();
+    tokio::time::timeout(Duration::from_secs(3), rx2.wait_for(|s| s.connected && s.sample.is_some()))
+        .await
+        .expect("connected")
+        .unwrap();
+    state.lock().unwrap().drop_connections();
+    let back = tokio::time::timeout(Duration::from_secs(3), rx2.wait_for(|s| s.connected && s.sessions >= 2))
+        .await
+        .expect("reconnected in time")
+        .unwrap()
+        .clone();
+    assert!(back.last_error.as_deref().unwrap_or("").contains("closed"), "{back:?}");
+    task.abort();
+}
+
+#[tokio::test]
+async fn a_slow_controller_times_out_within_the_bound() {
+    let (server, state) = sim().await;
+    state.lock().unwrap().reply_delay = Duration::from_millis(800);
+    let mut cfg = RtdeConfig::orchestrator(&server.rtde_addr().to_string(), 125.0);
+    cfg.timeout = Duration::from_millis(200);
+    let started = Instant::now();
+    let err = RtdeSession::connect(&cfg).await.err().unwrap();
+    assert!(matches!(err, RtdeError::Timeout { .. }), "{err}");
+    assert!(err.to_string().contains("protocol version timed out"), "{err}");
+    assert!(started.elapsed() < Duration::from_millis(700), "took {:?}", started.elapsed());
+}

@@ -36,7 +36,12 @@ async fn serve(mut stream: TcpStream, id: u64, state: SharedState, mut cycles: w
     let mut chunk = [0u8; 4096];
     // Every floor(500 / f)-th control cycle carries a package.
     let mut decimation = 1u64;
+    let generation = session.state.lock().expect("state lock").drop_generation;
     loop {
+        if session.state.lock().expect("state lock").drop_generation != generation {
+            // Fault injection: the connection is cut.
+            break;
+        }
         tokio::select! {
             read = stream.read(&mut chunk) => {
                 let Ok(n) = read else { break };
@@ -51,6 +56,10 @@ async fn serve(mut stream: TcpStream, id: u64, state: SharedState, mut cycles: w
                             let replies = session.handle(package);
                             if let Some(f) = replies.1 {
                                 decimation = ((500.0 / f).floor() as u64).max(1);
+                            }
+                            let delay = session.state.lock().expect("state lock").reply_delay;
+                            if !replies.0.is_empty() && !delay.is_zero() {
+                                tokio::time::sleep(delay).await;
                             }
                             for reply in replies.0 {
                                 if write(&mut stream, &reply).await.is_err() {

@@ -25,6 +25,10 @@ pub struct ControllerState {
     pub fieldbus: HashSet<String>,
     /// Fault injection: while set, the RTDE server sends no data packages.
     pub stall_stream: bool,
+    /// Fault injection: raising it closes every RTDE connection open at the time.
+    pub drop_generation: u64,
+    /// Fault injection: the RTDE server waits this long before each setup reply.
+    pub reply_delay: std::time::Duration,
     /// Data packages the RTDE server has written, all sessions.
     pub packages_sent: u64,
     /// The program the dashboard loaded.
@@ -60,6 +64,8 @@ impl Default for ControllerState {
             owners: HashMap::new(),
             fieldbus: HashSet::new(),
             stall_stream: false,
+            drop_generation: 0,
+            reply_delay: std::time::Duration::ZERO,
             packages_sent: 0,
             loaded_program: None,
             protective_stop_at: None,
@@ -73,6 +79,11 @@ impl Default for ControllerState {
 }
 
 impl ControllerState {
+    /// Fault injection: closes every open RTDE connection (as a network cut would).
+    pub fn drop_connections(&mut self) {
+        self.drop_generation += 1;
+    }
+
     /// Fault injection: a protective stop now (the arm stops, the program keeps
     /// its state, unlocking is refused for 5 s).
     pub fn protective_stop(&mut self) {
