@@ -162,3 +162,24 @@ async fn a_cut_connection_ends_the_move_with_an_error() {
     assert!(matches!(err, MotionError::Rtde(_)), "{err}");
     assert!(err.to_string().contains("closed"), "{err}");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_emergency_stop_ends_the_move_with_its_error() {
+    let (sim, mut client) = ready().await;
+    let target = offset(client.tcp_pose(), 0.05, 0.0, 0.0);
+    let state = std::sync::Arc::clone(&sim.state);
+    let stopper = tokio::spawn(async move {
+        loop {
+            tokio::time::sleep(Duration::from_millis(5)).await;
+            let mut s = state.lock().unwrap();
+            if s.motion.is_some() {
+                s.emergency_stop();
+                return;
+            }
+        }
+    });
+    let err = client.move_l(target, 0.1, 1.0, Tolerance::default(), T).await.unwrap_err();
+    stopper.await.unwrap();
+    // The emergency stop bit wins over the stopped program it causes.
+    assert!(matches!(err, MotionError::EmergencyStop { .. }), "{err}");
+}

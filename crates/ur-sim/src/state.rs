@@ -79,6 +79,16 @@ impl Default for ControllerState {
 }
 
 impl ControllerState {
+    /// Fault injection: an emergency stop (the arm stops and loses power, the
+    /// program stops).
+    pub fn emergency_stop(&mut self) {
+        self.safety_mode = SafetyMode::SystemEmergencyStop;
+        self.robot_mode = RobotMode::PowerOff;
+        self.runtime_state = RuntimeState::Stopped;
+        self.motion = None;
+        self.actual_tcp_speed = [0.0; 6];
+    }
+
     /// Fault injection: closes every open RTDE connection (as a network cut would).
     pub fn drop_connections(&mut self) {
         self.drop_generation += 1;
