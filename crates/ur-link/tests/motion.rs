@@ -25,6 +25,23 @@ async fn ready() -> (Simulator, MotionClient) {
     (sim, client)
 }
 
+/// Runs `fault` on the simulator state as soon as the arm is moving.
+fn during_move(
+    sim: &Simulator,
+    fault: impl FnOnce(&mut ur_sim::ControllerState) + Send + 'static,
+) -> tokio::task::JoinHandle<()> {
+    let state = std::sync::Arc::clone(&sim.state);
+    tokio::spawn(async move {
+        loop {
+            tokio::time::sleep(Duration::from_millis(5)).await;
+            let mut s = state.lock().unwrap();
+            if s.motion.is_some() {
+                return fault(&mut s);
+            }
+        }
+    })
+}
+
 fn offset(p: TcpPose, dx: f64, dy: f64, dz: f64) -> TcpPose {
     let [x, y, z, rx, ry, rz] = p.0;
     TcpPose([x + dx, y + dy, z + dz, rx, ry, rz])
@@ -54,16 +71,8 @@ async fn an_inspection_sequence_reaches_every_pose() {
 async fn a_protective_stop_ends_the_move_with_its_error() {
     let (sim, mut client) = ready().await;
     let target = offset(client.tcp_pose(), 0.0, 0.0, -0.1);
-    let state = std::sync::Arc::clone(&sim.state);
-    let stopper = tokio::spawn(async move {
-        loop {
-            tokio::time::sleep(Duration::from_millis(5)).await;
-            let mut s = state.lock().unwrap();
-            if s.motion.is_some() {
-                s.protective_stop();
-                return;
-            }
-        }
+    let stopper = during_move(&sim, |s| {
+        s.protective_stop();
     });
     let started = Instant::now();
     let err = client.move_l(target, 0.1, 1.0, Tolerance::default(), T).await.unwrap_err();
@@ -76,17 +85,9 @@ async fn a_protective_stop_ends_the_move_with_its_error() {
 async fn a_stopped_program_and_an_unpowered_arm_are_errors() {
     let (sim, mut client) = ready().await;
     let target = offset(client.tcp_pose(), 0.0, 0.05, 0.0);
-    let state = std::sync::Arc::clone(&sim.state);
-    let stopper = tokio::spawn(async move {
-        loop {
-            tokio::time::sleep(Duration::from_millis(5)).await;
-            let mut s = state.lock().unwrap();
-            if s.motion.is_some() {
-                // As the dashboard `stop` does.
-                s.runtime_state = RuntimeState::Stopped;
-                return;
-            }
-        }
+    let stopper = during_move(&sim, |s| {
+        // As the dashboard `stop` does.
+        s.runtime_state = RuntimeState::Stopped;
     });
     let err = client.move_l(target, 0.1, 1.0, Tolerance::default(), T).await.unwrap_err();
     stopper.await.unwrap();
@@ -146,16 +147,8 @@ async fn a_silent_client_trips_the_watchdog_and_the_program_halts() {
 async fn a_cut_connection_ends_the_move_with_an_error() {
     let (sim, mut client) = ready().await;
     let target = offset(client.tcp_pose(), 0.0, 0.0, -0.1);
-    let state = std::sync::Arc::clone(&sim.state);
-    let cutter = tokio::spawn(async move {
-        loop {
-            tokio::time::sleep(Duration::from_millis(5)).await;
-            let mut s = state.lock().unwrap();
-            if s.motion.is_some() {
-                s.drop_connections();
-                return;
-            }
-        }
+    let cutter = during_move(&sim, |s| {
+        s.drop_connections();
     });
     let err = client.move_l(target, 0.1, 1.0, Tolerance::default(), T).await.unwrap_err();
     cutter.await.unwrap();
@@ -167,16 +160,8 @@ async fn a_cut_connection_ends_the_move_with_an_error() {
 async fn an_emergency_stop_ends_the_move_with_its_error() {
     let (sim, mut client) = ready().await;
     let target = offset(client.tcp_pose(), 0.05, 0.0, 0.0);
-    let state = std::sync::Arc::clone(&sim.state);
-    let stopper = tokio::spawn(async move {
-        loop {
-            tokio::time::sleep(Duration::from_millis(5)).await;
-            let mut s = state.lock().unwrap();
-            if s.motion.is_some() {
-                s.emergency_stop();
-                return;
-            }
-        }
+    let stopper = during_move(&sim, |s| {
+        s.emergency_stop();
     });
     let err = client.move_l(target, 0.1, 1.0, Tolerance::default(), T).await.unwrap_err();
     stopper.await.unwrap();
