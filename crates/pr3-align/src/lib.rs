@@ -22,16 +22,3 @@ pub use parallax::{fit_parallax, ParallaxFit};
 pub use pyramid::{Features, Plane, Pyramid};
 pub use search::{align, AlignConfig, Alignment, AngleSearch};
 pub use template::{ParallaxModel, Template, TemplateLevel, TemplatePoint};
-
-/// ZNCC of `template` level `k` at level coordinates (u, v) and angle `theta_deg`
-/// (bilinear sampling), for diagnosis.
-pub fn debug_score(template: &Template, pyramid: &Pyramid, k: usize, u: f64, v: f64, theta_deg: f64) -> f32 {
-    score::score_continuous(
-        template.level(k),
-        pyramid.level(k),
-        u,
-        v,
-        theta_deg - template.pose.theta_deg,
-        &template.parallax_at(k, u, v),
-    )
-}

@@ -51,14 +51,31 @@ impl Simulator {
         let state: SharedState = Arc::new(Mutex::new(ControllerState::default()));
         let started = std::time::Instant::now();
         let (clock, cycles) = clock::start(Arc::clone(&state));
-        let rtde = rtde_server::start(&format!("{}:{}", ports.host, ports.rtde), Arc::clone(&state), cycles).await?;
-        let dashboard =
-            dashboard_server::start(&format!("{}:{}", ports.host, ports.dashboard), Arc::clone(&state)).await?;
-        let mut script = Vec::new();
-        for port in &ports.script {
-            script.push(script_server::start(&format!("{}:{port}", ports.host), Arc::clone(&state)).await?);
+        let servers = async {
+            // Each failure names the port: "address in use" alone does not say which.
+            let at = |what: &str, port: u16| {
+                let address = format!("{}:{port}", ports.host);
+                let name = format!("{what} port {address}");
+                (address, move |e: std::io::Error| std::io::Error::new(e.kind(), format!("{name}: {e}")))
+            };
+            let (address, context) = at("RTDE", ports.rtde);
+            let rtde = rtde_server::start(&address, Arc::clone(&state), cycles).await.map_err(context)?;
+            let (address, context) = at("dashboard", ports.dashboard);
+            let dashboard = dashboard_server::start(&address, Arc::clone(&state)).await.map_err(context)?;
+            let mut script = Vec::new();
+            for &port in &ports.script {
+                let (address, context) = at("script", port);
+                script.push(script_server::start(&address, Arc::clone(&state)).await.map_err(context)?);
+            }
+            Ok::<_, std::io::Error>((rtde, dashboard, script))
+        };
+        match servers.await {
+            Ok((rtde, dashboard, script)) => Ok(Self { state, started, rtde, dashboard, script, clock }),
+            Err(e) => {
+                clock.abort();
+                Err(e)
+            }
         }
-        Ok(Self { state, started, rtde, dashboard, script, clock })
     }
 
     pub fn rtde_addr(&self) -> SocketAddr {

@@ -26,7 +26,7 @@ async fn main() -> std::process::ExitCode {
     let sim = match Simulator::start(&ports).await {
         Ok(sim) => sim,
         Err(e) => {
-            eprintln!("error: cannot serve on {}: {e}", args.bind);
+            eprintln!("error: cannot start the simulator: {e}");
             return std::process::ExitCode::FAILURE;
         }
     };
