@@ -78,31 +78,26 @@ impl DashboardClient {
     }
 
     pub async fn robot_mode(&mut self) -> Result<RobotMode, DashboardError> {
-        match self.send(&Command::RobotMode).await? {
-            Reply::RobotMode(m) => Ok(m),
-            other => unreachable!("robotmode parses to a robot mode, not {other:?}"),
-        }
+        self.query(Command::RobotMode, |r| if let Reply::RobotMode(m) = r { Some(m) } else { None }).await
     }
 
     pub async fn safety_status(&mut self) -> Result<SafetyMode, DashboardError> {
-        match self.send(&Command::SafetyStatus).await? {
-            Reply::SafetyStatus(s) => Ok(s),
-            other => unreachable!("safetystatus parses to a safety status, not {other:?}"),
-        }
+        self.query(Command::SafetyStatus, |r| if let Reply::SafetyStatus(s) = r { Some(s) } else { None }).await
     }
 
     pub async fn program_state(&mut self) -> Result<ProgramState, DashboardError> {
-        match self.send(&Command::ProgramState).await? {
-            Reply::ProgramState(p) => Ok(p),
-            other => unreachable!("programState parses to a program state, not {other:?}"),
-        }
+        self.query(Command::ProgramState, |r| if let Reply::ProgramState(p) = r { Some(p) } else { None }).await
     }
 
     pub async fn is_in_remote_control(&mut self) -> Result<bool, DashboardError> {
-        match self.send(&Command::IsInRemoteControl).await? {
-            Reply::RemoteControl(r) => Ok(r),
-            other => unreachable!("is in remote control parses to a bool, not {other:?}"),
-        }
+        self.query(Command::IsInRemoteControl, |r| if let Reply::RemoteControl(b) = r { Some(b) } else { None }).await
+    }
+
+    /// Sends a query and takes its one kind of reply (`Command::parse_reply` only
+    /// returns that kind for it).
+    async fn query<T>(&mut self, command: Command, pick: fn(Reply) -> Option<T>) -> Result<T, DashboardError> {
+        let reply = self.send(&command).await?;
+        Ok(pick(reply).unwrap_or_else(|| unreachable!("{} parses to its own reply kind", command.text())))
     }
 
     async fn read_line(&mut self, what: &str) -> Result<String, DashboardError> {
