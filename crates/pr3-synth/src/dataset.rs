@@ -17,6 +17,23 @@ pub struct DatasetMeta {
     /// Rotational symmetry order k (1 = none).
     pub symmetry_order: u32,
     pub keypoint_names: Vec<String>,
+    /// The camera the images were taken with, when the file says.
+    pub camera: Option<DatasetCamera>,
+    /// Height of the object's reference point above the platform (m), when the
+    /// file says: the point whose projection (u, v) is.
+    pub reference_height_m: Option<f64>,
+}
+
+/// The pinhole camera of a data set (`dataset.json` `camera`): looking straight down
+/// at the platform from `height_m`, image +u = platform +x, image -v = platform +y.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+pub struct DatasetCamera {
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+    #[serde(rename = "nominal_height_above_platform_m")]
+    pub height_m: f64,
 }
 
 #[derive(Deserialize)]
@@ -25,6 +42,13 @@ struct MetaFile {
     symmetry_order: Option<u32>,
     #[serde(default)]
     keypoints: Vec<MetaKeypoint>,
+    camera: Option<DatasetCamera>,
+    conventions: Option<MetaConventions>,
+}
+
+#[derive(Deserialize)]
+struct MetaConventions {
+    reference_point_object_frame_m: Option<[f64; 3]>,
 }
 
 #[derive(Deserialize)]
@@ -152,7 +176,13 @@ pub fn read_image(path: &Path) -> Result<DynamicImage, DatasetError> {
 fn read_meta(path: &Path) -> Result<DatasetMeta, DatasetError> {
     let fallback = || path.parent().and_then(|p| p.file_name()).map(|n| n.to_string_lossy().into_owned());
     if !path.exists() {
-        return Ok(DatasetMeta { name: fallback().unwrap_or_default(), symmetry_order: 1, keypoint_names: vec![] });
+        return Ok(DatasetMeta {
+            name: fallback().unwrap_or_default(),
+            symmetry_order: 1,
+            keypoint_names: vec![],
+            camera: None,
+            reference_height_m: None,
+        });
     }
     let text = std::fs::read_to_string(path).map_err(|e| DatasetError::unreadable(path, e))?;
     let file: MetaFile = serde_json::from_str(&text)
@@ -161,10 +191,30 @@ fn read_meta(path: &Path) -> Result<DatasetMeta, DatasetError> {
     if symmetry_order == 0 {
         return Err(DatasetError::invalid(path, "symmetry_order must be at least 1"));
     }
+    if let Some(c) = &file.camera {
+        let positive = [c.fx, c.fy, c.height_m].iter().all(|x| x.is_finite() && *x > 0.0);
+        if !positive || !c.cx.is_finite() || !c.cy.is_finite() {
+            return Err(DatasetError::invalid(
+                path,
+                format!("camera needs finite fx, fy, cx, cy and positive fx, fy, nominal height; got {c:?}"),
+            ));
+        }
+    }
+    let reference_height_m = file.conventions.and_then(|c| c.reference_point_object_frame_m).map(|p| p[2]);
+    if let (Some(h), Some(c)) = (reference_height_m, &file.camera) {
+        if !(h.is_finite() && h >= 0.0 && h < c.height_m) {
+            return Err(DatasetError::invalid(
+                path,
+                format!("reference point height {h} m must lie between the platform and the camera ({} m)", c.height_m),
+            ));
+        }
+    }
     Ok(DatasetMeta {
         name: file.name.or_else(fallback).unwrap_or_default(),
         symmetry_order,
         keypoint_names: file.keypoints.into_iter().map(|k| k.name).collect(),
+        camera: file.camera,
+        reference_height_m,
     })
 }
 

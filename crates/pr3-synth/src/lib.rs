@@ -15,7 +15,7 @@ pub mod toy;
 pub mod warp;
 pub mod write;
 
-pub use dataset::{Dataset, DatasetMeta, TestItem};
+pub use dataset::{Dataset, DatasetCamera, DatasetMeta, TestItem};
 pub use error::DatasetError;
 pub use similarity::Similarity;
 pub use stream::SampleStream;

@@ -1,5 +1,8 @@
-//! The simulator as one unit: the controller state, its clock and its servers.
+//! The simulator as one unit: the controller state, its clock and its servers, and
+//! optionally a scene with its camera server.
 
+use crate::camera_server::{self, CameraServer, SharedScene};
+use crate::scene::Scene;
 use crate::state::{ControllerState, SharedState};
 use crate::{clock, dashboard_server, rtde_server, script_server, TcpServer};
 use std::net::SocketAddr;
@@ -14,17 +17,20 @@ pub struct Ports {
     pub dashboard: u16,
     /// Script ports: primary, secondary, real-time.
     pub script: Vec<u16>,
+    /// The camera's gRPC port (only served with a scene). No controller has one;
+    /// 50051 is gRPC's customary port.
+    pub camera: u16,
 }
 
 impl Ports {
     /// The controller's standard ports on `host`.
     pub fn standard(host: &str) -> Self {
-        Self { host: host.into(), rtde: 30004, dashboard: 29999, script: vec![30001, 30002, 30003] }
+        Self { host: host.into(), rtde: 30004, dashboard: 29999, script: vec![30001, 30002, 30003], camera: 50051 }
     }
 
     /// Ephemeral ports on 127.0.0.1, for tests.
     pub fn ephemeral() -> Self {
-        Self { host: "127.0.0.1".into(), rtde: 0, dashboard: 0, script: vec![0] }
+        Self { host: "127.0.0.1".into(), rtde: 0, dashboard: 0, script: vec![0], camera: 0 }
     }
 }
 
@@ -37,6 +43,9 @@ pub struct Simulator {
     pub rtde: TcpServer,
     pub dashboard: TcpServer,
     pub script: Vec<TcpServer>,
+    /// The scene the camera sees (tests move its object), when started with one.
+    pub scene: Option<SharedScene>,
+    pub camera: Option<CameraServer>,
     clock: JoinHandle<()>,
 }
 
@@ -47,7 +56,19 @@ impl Drop for Simulator {
 }
 
 impl Simulator {
+    /// The controller alone: RTDE, dashboard and script ports.
     pub async fn start(ports: &Ports) -> std::io::Result<Self> {
+        Self::start_with(ports, None).await
+    }
+
+    /// The controller and a camera on its flange that sees `scene`, served on
+    /// `ports.camera`.
+    pub async fn start_with_scene(ports: &Ports, scene: Scene) -> std::io::Result<Self> {
+        Self::start_with(ports, Some(scene)).await
+    }
+
+    async fn start_with(ports: &Ports, scene: Option<Scene>) -> std::io::Result<Self> {
+        let scene = scene.map(|s| Arc::new(Mutex::new(s)));
         let state: SharedState = Arc::new(Mutex::new(ControllerState::default()));
         let started = std::time::Instant::now();
         let (clock, cycles) = clock::start(Arc::clone(&state));
@@ -67,10 +88,20 @@ impl Simulator {
                 let (address, context) = at("script", port);
                 script.push(script_server::start(&address, Arc::clone(&state)).await.map_err(context)?);
             }
-            Ok::<_, std::io::Error>((rtde, dashboard, script))
+            let camera = match &scene {
+                Some(scene) => {
+                    let (address, context) = at("camera", ports.camera);
+                    let server = camera_server::start(&address, Arc::clone(scene), Arc::clone(&state));
+                    Some(server.await.map_err(context)?)
+                }
+                None => None,
+            };
+            Ok::<_, std::io::Error>((rtde, dashboard, script, camera))
         };
         match servers.await {
-            Ok((rtde, dashboard, script)) => Ok(Self { state, started, rtde, dashboard, script, clock }),
+            Ok((rtde, dashboard, script, camera)) => {
+                Ok(Self { state, started, rtde, dashboard, script, scene, camera, clock })
+            }
             Err(e) => {
                 clock.abort();
                 Err(e)
@@ -84,6 +115,11 @@ impl Simulator {
 
     pub fn dashboard_addr(&self) -> SocketAddr {
         self.dashboard.local_addr()
+    }
+
+    /// The camera server's address, when there is a scene.
+    pub fn camera_addr(&self) -> Option<SocketAddr> {
+        self.camera.as_ref().map(CameraServer::local_addr)
     }
 
     /// The first script port's address (the primary interface on standard ports).

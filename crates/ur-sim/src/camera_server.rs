@@ -1,0 +1,131 @@
+//! The simulated camera over gRPC (`pr3.v1.CameraService`, proto/pr3/v1/camera.proto):
+//! each capture renders the scene from the TCP pose the controller has at that
+//! instant. Server reflection is on, so `grpcurl` needs no .proto files.
+
+use crate::scene::Scene;
+use crate::state::SharedState;
+use pr3_proto::v1::camera_service_server::{CameraService, CameraServiceServer};
+use pr3_proto::v1::{
+    CameraInfo, CameraIntrinsics, CaptureRequest, CaptureResponse, GetCameraInfoRequest, Image, ImageEncoding, Pose,
+};
+use std::io::Cursor;
+use std::net::SocketAddr;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use tokio::net::TcpListener;
+use tokio::task::JoinHandle;
+use tonic::{Request, Response, Status};
+use ur_kinematics::TcpPose;
+
+/// The scene as the camera server and tests share it (tests move the object).
+pub type SharedScene = Arc<Mutex<Scene>>;
+
+/// JPEG quality when a request leaves it at 0: the data sets' own.
+pub const DEFAULT_JPEG_QUALITY: u8 = 92;
+
+/// A running camera server; it stops when dropped.
+pub struct CameraServer {
+    addr: SocketAddr,
+    task: JoinHandle<()>,
+}
+
+impl Drop for CameraServer {
+    fn drop(&mut self) {
+        self.task.abort();
+    }
+}
+
+impl CameraServer {
+    pub fn local_addr(&self) -> SocketAddr {
+        self.addr
+    }
+}
+
+/// Serves the camera of `scene` on `address`, seeing from the TCP pose in `state`.
+pub async fn start(address: &str, scene: SharedScene, state: SharedState) -> std::io::Result<CameraServer> {
+    let listener = TcpListener::bind(address).await?;
+    let addr = listener.local_addr()?;
+    let reflection = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(pr3_proto::v1::FILE_DESCRIPTOR_SET)
+        .build_v1()
+        .map_err(|e| std::io::Error::other(format!("reflection service: {e}")))?;
+    let camera = SimulatedCamera { scene, state, frames: AtomicU64::new(0) };
+    let server = tonic::transport::Server::builder()
+        .add_service(CameraServiceServer::new(camera))
+        .add_service(reflection)
+        .serve_with_incoming(tonic::transport::server::TcpIncoming::from(listener));
+    let task = tokio::spawn(async move {
+        if let Err(e) = server.await {
+            eprintln!("ur-sim: camera server on {addr} stopped: {e}");
+        }
+    });
+    Ok(CameraServer { addr, task })
+}
+
+struct SimulatedCamera {
+    scene: SharedScene,
+    state: SharedState,
+    frames: AtomicU64,
+}
+
+#[tonic::async_trait]
+impl CameraService for SimulatedCamera {
+    async fn capture(&self, request: Request<CaptureRequest>) -> Result<Response<CaptureResponse>, Status> {
+        let request = request.into_inner();
+        let encoding = match ImageEncoding::try_from(request.encoding) {
+            Ok(ImageEncoding::Unspecified) | Ok(ImageEncoding::Png) => ImageEncoding::Png,
+            Ok(ImageEncoding::Jpeg) => ImageEncoding::Jpeg,
+            Err(_) => {
+                return Err(Status::invalid_argument(format!(
+                    "encoding {}: not an ImageEncoding (1 = PNG, 2 = JPEG, 0 = the default PNG)",
+                    request.encoding
+                )))
+            }
+        };
+        let quality = match request.jpeg_quality {
+            0 => DEFAULT_JPEG_QUALITY,
+            q @ 1..=100 => q as u8,
+            q => return Err(Status::invalid_argument(format!("jpeg_quality {q}: must be 1-100, or 0 for {DEFAULT_JPEG_QUALITY}"))),
+        };
+        // The exposure: the pose and time of this instant; rendering comes after,
+        // off the async threads and without holding the controller's state.
+        let tcp = TcpPose(self.state.lock().expect("controller state lock").actual_tcp_pose);
+        let capture_time = std::time::SystemTime::now();
+        let frame_number = self.frames.fetch_add(1, Ordering::Relaxed) + 1;
+        let scene = Arc::clone(&self.scene);
+        let image = tokio::task::spawn_blocking(move || {
+            let rendered = scene.lock().expect("scene lock").render(&tcp, frame_number);
+            encode(&rendered, encoding, quality)
+        })
+        .await
+        .map_err(|e| Status::internal(format!("rendering failed: {e}")))??;
+        Ok(Response::new(CaptureResponse {
+            image: Some(image),
+            capture_time: Some(prost_types::Timestamp::from(capture_time)),
+            frame_number,
+        }))
+    }
+
+    async fn get_camera_info(&self, _: Request<GetCameraInfoRequest>) -> Result<Response<CameraInfo>, Status> {
+        let scene = self.scene.lock().expect("scene lock");
+        let c = scene.camera();
+        let [x, y, z, rx, ry, rz] = TcpPose::from_isometry(&scene.geometry().camera_in_flange).0;
+        Ok(Response::new(CameraInfo {
+            name: format!("ur-sim simulated camera ({} scene)", scene.name()),
+            intrinsics: Some(CameraIntrinsics { fx: c.fx, fy: c.fy, cx: c.cx, cy: c.cy, width: c.width, height: c.height }),
+            camera_in_flange: Some(Pose { x, y, z, rx, ry, rz }),
+        }))
+    }
+}
+
+fn encode(rgb: &image::RgbImage, encoding: ImageEncoding, quality: u8) -> Result<Image, Status> {
+    let mut data = Vec::new();
+    let result = match encoding {
+        ImageEncoding::Jpeg => {
+            image::codecs::jpeg::JpegEncoder::new_with_quality(&mut Cursor::new(&mut data), quality).encode_image(rgb)
+        }
+        _ => rgb.write_to(&mut Cursor::new(&mut data), image::ImageFormat::Png),
+    };
+    result.map_err(|e| Status::internal(format!("encoding the image as {encoding:?} failed: {e}")))?;
+    Ok(Image { data, encoding: encoding.into(), width: rgb.width(), height: rgb.height() })
+}
