@@ -51,6 +51,8 @@ pub enum MotionError {
     Timeout { seconds: f64 },
     #[error("target {0:?}: not a finite pose")]
     BadTarget([f64; 6]),
+    #[error("deceleration {0}: must be a finite number above 0")]
+    BadDeceleration(f64),
 }
 
 /// A connection that moves the arm.
@@ -142,6 +144,27 @@ impl MotionClient {
     ) -> Result<(), MotionError> {
         self.run(reg::CMD_MOVEJ, target, v, a, timeout).await?;
         self.check_reached(TcpPose::from_isometry(&UR5E.forward(&target)), tol)
+    }
+
+    /// Stops the arm: it decelerates along its path at `deceleration` (m/s² after a
+    /// move_l, rad/s² after a move_j) to a standstill; returns where it stopped.
+    ///
+    /// A move ends early by dropping its future (a `tokio::select!` against a stop
+    /// signal, say) and then calling `stop` at once: a dropped move no longer kicks
+    /// the control program's watchdog, which otherwise halts the program with a hard
+    /// stop after 0.1 s. With the program not running or the arm not powered, nothing
+    /// moves under this client's control, and `stop` returns the pose at once.
+    pub async fn stop(&mut self, deceleration: f64, timeout: Duration) -> Result<TcpPose, MotionError> {
+        if !(deceleration.is_finite() && deceleration > 0.0) {
+            return Err(MotionError::BadDeceleration(deceleration));
+        }
+        self.latest = self.session.next().await?;
+        let mode = RobotMode::from_number(int(&self.latest, "robot_mode")).unwrap_or(RobotMode::Disconnected);
+        if mode != RobotMode::Running || self.runtime() != RuntimeState::Playing {
+            return Ok(self.tcp_pose());
+        }
+        self.run(reg::CMD_STOP, self.tcp_pose().0, 0.0, deceleration, timeout).await?;
+        Ok(self.tcp_pose())
     }
 
     fn check_reached(&self, target: TcpPose, tol: Tolerance) -> Result<(), MotionError> {

@@ -72,6 +72,18 @@ pub enum RtdeError {
     Stale { address: String, seconds: f64 },
 }
 
+impl RtdeError {
+    /// A failed read or write: a reset or broken connection is the peer closing it
+    /// (which one the OS reports depends on timing), anything else an I/O error.
+    fn transport(address: String, what: &str, source: std::io::Error) -> Self {
+        use std::io::ErrorKind::*;
+        match source.kind() {
+            ConnectionReset | ConnectionAborted | BrokenPipe | UnexpectedEof => Self::Closed { address, what: what.into() },
+            _ => Self::Io { address, source },
+        }
+    }
+}
+
 /// One data package of the output recipe, by field name.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StateSample {
@@ -212,7 +224,7 @@ impl RtdeSession {
                 what: what.into(),
                 seconds: self.timeout.as_secs_f64(),
             })?
-            .map_err(|source| RtdeError::Io { address, source })
+            .map_err(|source| RtdeError::transport(address, what, source))
     }
 
     async fn read_package(&mut self, what: &str, limit: Duration) -> Result<Package, RtdeError> {
@@ -232,7 +244,7 @@ impl RtdeSession {
                     what: what.into(),
                     seconds: limit.as_secs_f64(),
                 })?
-                .map_err(|source| RtdeError::Io { address: self.address.clone(), source })?;
+                .map_err(|source| RtdeError::transport(self.address.clone(), what, source))?;
             if n == 0 {
                 return Err(RtdeError::Closed { address: self.address.clone(), what: what.into() });
             }

@@ -168,3 +168,39 @@ async fn an_emergency_stop_ends_the_move_with_its_error() {
     // The emergency stop bit wins over the stopped program it causes.
     assert!(matches!(err, MotionError::EmergencyStop { .. }), "{err}");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_cancelled_move_and_stop_brake_the_arm_on_its_path() {
+    let (sim, mut client) = ready().await;
+    let start = client.tcp_pose();
+    let target = offset(start, 0.2, 0.0, 0.0);
+    // 0.2 m at 0.25 m/s takes about 1 s; stop it after 0.4 s, at full speed.
+    tokio::select! {
+        result = client.move_l(target, 0.25, 1.2, Tolerance::default(), T) => panic!("the move ended first: {result:?}"),
+        _ = tokio::time::sleep(Duration::from_millis(400)) => {}
+    }
+    let braking_from = client.tcp_pose();
+    let stopped = client.stop(2.0, T).await.unwrap();
+    let s = sim.state.lock().unwrap();
+    assert!(s.motion.is_none(), "the arm still moves");
+    assert_eq!(s.actual_tcp_speed, [0.0; 6]);
+    assert_eq!(s.runtime_state, RuntimeState::Playing, "a stop keeps the program running");
+    assert_eq!(TcpPose(s.actual_tcp_pose), stopped);
+    // Stopped on the straight line, short of the target, past where braking began;
+    // from 0.25 m/s at 2 m/s² braking takes 0.25² / (2·2) = 15.6 mm.
+    let along = stopped.0[0] - start.0[0];
+    let braking = stopped.0[0] - braking_from.0[0];
+    assert!((stopped.0[1] - start.0[1]).abs() < 1e-9 && (stopped.0[2] - start.0[2]).abs() < 1e-9);
+    assert!(along > 0.05 && along < 0.19, "stopped {along:.4} m along the 0.2 m move");
+    assert!(braking > 0.0 && braking < 0.0156 + 0.25 * 0.02, "braked over {braking:.4} m");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn stop_when_nothing_moves_returns_the_pose() {
+    let (_sim, mut client) = ready().await;
+    let here = client.tcp_pose();
+    assert_eq!(client.stop(2.0, T).await.unwrap(), here);
+    assert!(matches!(client.stop(0.0, T).await, Err(MotionError::BadDeceleration(d)) if d == 0.0));
+    // The program still takes moves afterwards.
+    client.move_l(offset(here, 0.0, 0.0, 0.01), 0.1, 1.0, Tolerance::default(), T).await.unwrap();
+}

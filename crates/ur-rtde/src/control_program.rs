@@ -2,7 +2,8 @@
 //! shipped by `ur-link`, executed by the controller or the simulator), in the
 //! general-purpose RTDE registers 24-47 (0-23 belong to fieldbus adapters).
 
-/// Command: 1 movel, 2 movej, 3 stop.
+/// Command: 1 movel, 2 movej, 3 stop (decelerate at the acceleration register; the
+/// one command taken while a move runs).
 pub const IN_COMMAND: &str = "input_int_register_24";
 /// A new number for each command; the program acts once per number.
 pub const IN_SEQUENCE: &str = "input_int_register_25";

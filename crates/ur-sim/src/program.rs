@@ -45,6 +45,48 @@ pub struct Motion {
     to_q: Option<[f64; 6]>,
     profile: Trapezoid,
     elapsed: f64,
+    /// Set by a stop command: the arm decelerates along its path from then on.
+    braking: Option<Braking>,
+}
+
+/// A stop in progress: from `covered` along the path at `speed`, decelerating at `a`.
+#[derive(Debug, Clone, Copy)]
+struct Braking {
+    since: f64,
+    covered: f64,
+    speed: f64,
+    a: f64,
+}
+
+impl Motion {
+    fn duration(&self) -> f64 {
+        match self.braking {
+            Some(b) => b.since + b.speed / b.a,
+            None => self.profile.duration(),
+        }
+    }
+
+    /// The fraction of the path covered at the motion's elapsed time.
+    fn fraction(&self) -> f64 {
+        let Some(b) = self.braking else { return self.profile.fraction(self.elapsed) };
+        if self.profile.distance <= 0.0 {
+            return 1.0;
+        }
+        let t = (self.elapsed - b.since).clamp(0.0, b.speed / b.a);
+        ((b.covered + b.speed * t - 0.5 * b.a * t * t) / self.profile.distance).clamp(0.0, 1.0)
+    }
+
+    /// Decelerates to a standstill at `a` (m/s² for moveL, rad/s² for moveJ) along
+    /// the path, as stopl/stopj do; a second stop does not change the first.
+    fn brake(&mut self, a: f64) {
+        if self.braking.is_some() {
+            return;
+        }
+        let a_max = if self.to_q.is_some() { MAX_JOINT_ACCEL } else { MAX_TOOL_ACCEL };
+        let covered = self.profile.fraction(self.elapsed) * self.profile.distance;
+        let speed = self.profile.speed(self.elapsed);
+        self.braking = Some(Braking { since: self.elapsed, covered, speed, a: a.clamp(1e-3, a_max) });
+    }
 }
 
 /// Accelerate at `a` to `v`, cruise, decelerate at `a`, over `distance` (a
@@ -73,6 +115,15 @@ impl Trapezoid {
         let peak = self.peak();
         let ramp = peak / self.a;
         ramp * 2.0 + (self.distance - peak * ramp) / peak
+    }
+
+    /// The path speed after `t` seconds.
+    fn speed(&self, t: f64) -> f64 {
+        let total = self.duration();
+        if t <= 0.0 || t >= total {
+            return 0.0;
+        }
+        (self.a * t).min(self.peak()).min(self.a * (total - t))
     }
 
     /// The fraction of the distance covered after `t` seconds.
@@ -158,9 +209,9 @@ fn advance(s: &mut ControllerState, dt: f64) -> Progress {
         s.motion = Some(motion);
         return Progress::Moving;
     }
-    let duration = motion.profile.duration();
+    let duration = motion.duration();
     motion.elapsed = (motion.elapsed + dt).min(duration);
-    let a = motion.profile.fraction(motion.elapsed);
+    let a = motion.fraction();
     match motion.to_q {
         Some(to_q) => {
             for (j, q) in s.actual_q.iter_mut().enumerate() {
@@ -196,13 +247,13 @@ fn start_motion(s: &mut ControllerState, linear: bool, target: [f64; 6], v: f64,
         let to_pose = TcpPose(target).to_isometry();
         let distance = (to_pose.translation.vector - from_pose.translation.vector).norm();
         let profile = Trapezoid::new(distance, v, a, MAX_TOOL_SPEED, MAX_TOOL_ACCEL);
-        Motion { from_pose, to_pose, from_q: s.actual_q, to_q: None, profile, elapsed: 0.0 }
+        Motion { from_pose, to_pose, from_q: s.actual_q, to_q: None, profile, elapsed: 0.0, braking: None }
     } else {
         // The joint that moves farthest sets the pace; the others follow in step.
         let largest = target.iter().zip(&s.actual_q).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
         let to_pose = UR5E.forward(&target);
         let profile = Trapezoid::new(largest, v, a, MAX_JOINT_SPEED, MAX_JOINT_ACCEL);
-        Motion { from_pose, to_pose, from_q: s.actual_q, to_q: Some(target), profile, elapsed: 0.0 }
+        Motion { from_pose, to_pose, from_q: s.actual_q, to_q: Some(target), profile, elapsed: 0.0, braking: None }
     };
     s.motion = Some(motion);
 }
@@ -259,7 +310,7 @@ fn step_pr3(s: &mut ControllerState, dt: f64) {
         return;
     }
     match advance(s, dt) {
-        Progress::Moving => return,
+        Progress::Moving => return brake_on_stop_command(s),
         Progress::Done => return set_int(s, OUT_STATE, STATE_DONE),
         // An unreachable path halts the program, as on a real controller.
         Progress::Failed => {
@@ -277,17 +328,27 @@ fn step_pr3(s: &mut ControllerState, dt: f64) {
     set_int(s, OUT_SEQUENCE, sequence);
     match command {
         CMD_MOVEL | CMD_MOVEJ => {
-            let args: Vec<f64> = (IN_TARGET_FIRST..IN_TARGET_FIRST + 8)
-                .map(|i| match s.inputs.get(&format!("input_double_register_{i}")) {
-                    Some(Value::Double(v)) => *v,
-                    _ => 0.0,
-                })
-                .collect();
+            let args = double_inputs(s, IN_TARGET_FIRST, 8);
             set_int(s, OUT_STATE, STATE_MOVING);
             start_motion(s, command == CMD_MOVEL, six(&args), args[6], args[7]);
         }
         CMD_STOP => set_int(s, OUT_STATE, STATE_DONE),
         _ => set_int(s, OUT_STATE, STATE_UNKNOWN_COMMAND),
+    }
+}
+
+/// During a move the control program acts on one command only: stop, which brakes
+/// the arm at the acceleration in the last target register. Others wait for the end.
+fn brake_on_stop_command(s: &mut ControllerState) {
+    use pr3::*;
+    let sequence = int_input(s, IN_SEQUENCE);
+    if int_input(s, IN_COMMAND) != CMD_STOP || sequence == int_output(s, OUT_SEQUENCE) {
+        return;
+    }
+    set_int(s, OUT_SEQUENCE, sequence);
+    let a = double_inputs(s, IN_TARGET_FIRST + 7, 1)[0];
+    if let Some(motion) = s.motion.as_mut() {
+        motion.brake(a);
     }
 }
 
@@ -323,5 +384,14 @@ mod tests {
         // Speeds beyond the controller's limit are clamped to it.
         let fast = Trapezoid::new(1.0, 10.0, 150.0, 3.0, 150.0);
         assert!((fast.peak() - 3.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn speed_follows_the_profile() {
+        let p = Trapezoid::new(0.1, 0.25, 1.2, 3.0, 150.0);
+        assert!((p.speed(0.1) - 0.12).abs() < 1e-12);
+        assert!((p.speed(0.5 * p.duration()) - 0.25).abs() < 1e-12);
+        assert!((p.speed(p.duration() - 0.1) - 0.12).abs() < 1e-9);
+        assert_eq!((p.speed(0.0), p.speed(p.duration())), (0.0, 0.0));
     }
 }
