@@ -15,34 +15,42 @@ pub const DEFAULT_TIMEOUT: Duration = Duration::from_secs(10);
 /// A connected dashboard client; one command at a time.
 pub struct DashboardClient {
     address: String,
-    reader: BufReader<TcpStream>,
+    /// `None` after a command went unanswered: the connection is out of step.
+    reader: Option<BufReader<TcpStream>>,
     timeout: Duration,
 }
 
 impl DashboardClient {
     /// Connects to `address` (host:port) and checks the greeting.
     pub async fn connect(address: &str, timeout: Duration) -> Result<Self, DashboardError> {
-        let io = |source| DashboardError::Io { address: address.to_string(), source };
-        let stream = within(timeout, "connect", TcpStream::connect(address)).await?.map_err(io)?;
-        stream.set_nodelay(true).map_err(io)?;
-        let mut client = Self { address: address.to_string(), reader: BufReader::new(stream), timeout };
-        let greeting = client.read_line("the greeting").await?;
-        if !greeting.starts_with(GREETING) {
-            return Err(DashboardError::Unexpected { command: "(connect)".into(), reply: greeting });
-        }
-        Ok(client)
+        let reader = open(address, timeout).await?;
+        Ok(Self { address: address.to_string(), reader: Some(reader), timeout })
     }
 
     /// Sends `command` and parses its reply.
     pub async fn send(&mut self, command: &Command) -> Result<Reply, DashboardError> {
+        let reader = match &mut self.reader {
+            Some(reader) => reader,
+            None => self.reader.insert(open(&self.address, self.timeout).await?),
+        };
         let text = command.text();
         let line = format!("{text}\n");
-        let address = self.address.clone();
-        within(self.timeout, &text, self.reader.get_mut().write_all(line.as_bytes()))
-            .await?
-            .map_err(|source| DashboardError::Io { address, source })?;
-        let reply = self.read_line(&text).await?;
-        command.parse_reply(&reply)
+        let io = |source| DashboardError::Io { address: self.address.clone(), source };
+        let exchange = async {
+            reader.get_mut().write_all(line.as_bytes()).await.map_err(io)?;
+            read_line(reader).await.map_err(io)?.ok_or_else(|| DashboardError::Closed { what: text.clone() })
+        };
+        match tokio::time::timeout(self.timeout, exchange).await {
+            Ok(Ok(reply)) => command.parse_reply(&reply),
+            Ok(Err(e)) => {
+                self.reader = None;
+                Err(e)
+            }
+            Err(_) => {
+                self.reader = None;
+                Err(DashboardError::NoReply { command: text, seconds: self.timeout.as_secs_f64() })
+            }
+        }
     }
 
     pub async fn power_on(&mut self) -> Result<(), DashboardError> {
@@ -100,17 +108,31 @@ impl DashboardClient {
         Ok(pick(reply).unwrap_or_else(|| unreachable!("{} parses to its own reply kind", command.text())))
     }
 
-    async fn read_line(&mut self, what: &str) -> Result<String, DashboardError> {
-        let mut line = String::new();
-        let address = self.address.clone();
-        let n = within(self.timeout, what, self.reader.read_line(&mut line))
-            .await?
-            .map_err(|source| DashboardError::Io { address, source })?;
-        if n == 0 {
-            return Err(DashboardError::Closed { what: what.to_string() });
-        }
-        Ok(line.trim_end_matches(['\r', '\n']).to_string())
+}
+
+/// Connects and checks the greeting.
+async fn open(address: &str, timeout: Duration) -> Result<BufReader<TcpStream>, DashboardError> {
+    let io = |source| DashboardError::Io { address: address.to_string(), source };
+    let stream = within(timeout, "connect", TcpStream::connect(address)).await?.map_err(io)?;
+    stream.set_nodelay(true).map_err(io)?;
+    let mut reader = BufReader::new(stream);
+    let greeting = within(timeout, "the greeting", read_line(&mut reader))
+        .await?
+        .map_err(io)?
+        .ok_or_else(|| DashboardError::Closed { what: "the greeting".into() })?;
+    if !greeting.starts_with(GREETING) {
+        return Err(DashboardError::Unexpected { command: "(connect)".into(), reply: greeting });
     }
+    Ok(reader)
+}
+
+/// One reply line without its line end; `None` when the server closed the connection.
+async fn read_line(reader: &mut BufReader<TcpStream>) -> std::io::Result<Option<String>> {
+    let mut line = String::new();
+    if reader.read_line(&mut line).await? == 0 {
+        return Ok(None);
+    }
+    Ok(Some(line.trim_end_matches(['\r', '\n']).to_string()))
 }
 
 async fn within<T>(

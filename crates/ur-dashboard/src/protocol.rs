@@ -55,6 +55,11 @@ pub enum DashboardError {
     Unexpected { command: String, reply: String },
     #[error("dashboard {what} timed out after {seconds:.1} s")]
     Timeout { what: String, seconds: f64 },
+    /// A command sent whose reply did not come in time: whether it took effect is
+    /// unknown. The client closes the connection (a late reply would otherwise be
+    /// read as the next command's) and the next command opens a new one.
+    #[error("dashboard `{command}`: no reply within {seconds:.1} s; it may still take effect (the next command reconnects)")]
+    NoReply { command: String, seconds: f64 },
     #[error("dashboard connection closed by the controller during {what}")]
     Closed { what: String },
     #[error("dashboard at {address}: {source}")]

@@ -48,3 +48,21 @@ async fn power_brakes_program_and_protective_stop() {
     dash.stop().await.unwrap();
     assert_eq!(dash.program_state().await.unwrap().state, RuntimeState::Stopped);
 }
+
+#[tokio::test]
+async fn a_slow_controller_is_no_reply_and_the_next_command_reconnects() {
+    let sim = Simulator::start(&Ports::ephemeral()).await.unwrap();
+    let mut dash = DashboardClient::connect(&sim.dashboard_addr().to_string(), Duration::from_millis(300)).await.unwrap();
+    sim.state.lock().unwrap().reply_delay = Duration::from_millis(1000);
+    let started = Instant::now();
+    let err = dash.power_on().await.unwrap_err();
+    assert!(started.elapsed() < Duration::from_millis(600), "gave up after {:?}", started.elapsed());
+    assert!(matches!(err, DashboardError::NoReply { ref command, .. } if command == "power on"), "{err}");
+    assert!(err.to_string().contains("may still take effect"), "{err}");
+    // The late reply to `power on` must not be taken for the next command's: the
+    // client reconnected, so `robotmode` gets its own answer.
+    sim.state.lock().unwrap().reply_delay = Duration::ZERO;
+    tokio::time::sleep(Duration::from_millis(1100)).await;
+    let mode = dash.robot_mode().await.unwrap();
+    assert!(matches!(mode, RobotMode::PowerOn | RobotMode::Idle | RobotMode::Booting | RobotMode::PowerOff), "{mode:?}");
+}

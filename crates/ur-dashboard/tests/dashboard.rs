@@ -84,9 +84,8 @@ async fn a_silent_controller_times_out_within_the_bound() {
     let mut client = DashboardClient::connect(&address, Duration::from_millis(300)).await.unwrap();
     let started = Instant::now();
     let err = client.safety_status().await.unwrap_err();
-    assert!(matches!(err, DashboardError::Timeout { .. }), "{err}");
+    assert!(matches!(err, DashboardError::NoReply { ref command, .. } if command == "safetystatus"), "{err}");
     assert!(started.elapsed() < Duration::from_secs(2), "took {:?}", started.elapsed());
-    assert!(err.to_string().contains("safetystatus timed out"), "{err}");
 }
 
 #[tokio::test]

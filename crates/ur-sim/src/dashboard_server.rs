@@ -29,6 +29,10 @@ async fn serve(stream: TcpStream, state: SharedState) {
     let mut lines = BufReader::new(read).lines();
     while let Ok(Some(line)) = lines.next_line().await {
         let command = line.trim().to_string();
+        let delay = state.lock().expect("state lock").reply_delay;
+        if !delay.is_zero() {
+            tokio::time::sleep(delay).await;
+        }
         let reply = answer(&command, &state);
         if write.write_all(format!("{reply}\n").as_bytes()).await.is_err() {
             return;

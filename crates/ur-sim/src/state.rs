@@ -27,7 +27,8 @@ pub struct ControllerState {
     pub stall_stream: bool,
     /// Fault injection: raising it closes every RTDE connection open at the time.
     pub drop_generation: u64,
-    /// Fault injection: the RTDE server waits this long before each setup reply.
+    /// Fault injection: a slow controller. The RTDE server waits this long before
+    /// each setup reply, the dashboard server before each reply.
     pub reply_delay: std::time::Duration,
     /// Data packages the RTDE server has written, all sessions.
     pub packages_sent: u64,
