@@ -67,6 +67,10 @@ fn bilinear(x: f32, y: f32, get: impl Fn(i64, i64) -> f32) -> f32 {
 
 /// Reflects an index into [0, n) (mirror without repeating the edge pixel twice).
 fn reflect(i: i64, n: i64) -> i64 {
+    // Inside is the common case; the division below is not cheap.
+    if (0..n).contains(&i) {
+        return i;
+    }
     if n == 1 {
         return 0;
     }

@@ -53,7 +53,8 @@ pub async fn start(address: &str, scene: SharedScene, state: SharedState) -> std
     let server = tonic::transport::Server::builder()
         .add_service(CameraServiceServer::new(camera))
         .add_service(reflection)
-        .serve_with_incoming(tonic::transport::server::TcpIncoming::from(listener));
+        // No Nagle: a small reply would otherwise wait for the client's delayed ACK (40 ms).
+        .serve_with_incoming(tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)));
     let task = tokio::spawn(async move {
         if let Err(e) = server.await {
             eprintln!("ur-sim: camera server on {addr} stopped: {e}");
@@ -120,12 +121,19 @@ impl CameraService for SimulatedCamera {
 
 fn encode(rgb: &image::RgbImage, encoding: ImageEncoding, quality: u8) -> Result<Image, Status> {
     let mut data = Vec::new();
-    let result = match encoding {
+    let failed = |e: &dyn std::fmt::Display| Status::internal(format!("encoding the image as {encoding:?} failed: {e}"));
+    match encoding {
+        // jpeg-encoder: several times faster than the image crate's JPEG encoder.
         ImageEncoding::Jpeg => {
-            image::codecs::jpeg::JpegEncoder::new_with_quality(&mut Cursor::new(&mut data), quality).encode_image(rgb)
+            let (width, height) = (u16::try_from(rgb.width()), u16::try_from(rgb.height()));
+            let (Ok(width), Ok(height)) = (width, height) else {
+                return Err(failed(&"JPEG images are at most 65535 pixels wide and high"));
+            };
+            jpeg_encoder::Encoder::new(&mut data, quality)
+                .encode(rgb.as_raw(), width, height, jpeg_encoder::ColorType::Rgb)
+                .map_err(|e| failed(&e))?
         }
-        _ => rgb.write_to(&mut Cursor::new(&mut data), image::ImageFormat::Png),
-    };
-    result.map_err(|e| Status::internal(format!("encoding the image as {encoding:?} failed: {e}")))?;
+        _ => rgb.write_to(&mut Cursor::new(&mut data), image::ImageFormat::Png).map_err(|e| failed(&e))?,
+    }
     Ok(Image { data, encoding: encoding.into(), width: rgb.width(), height: rgb.height() })
 }
