@@ -45,14 +45,20 @@ impl CameraServer {
 pub async fn start(address: &str, scene: SharedScene, state: SharedState) -> std::io::Result<CameraServer> {
     let listener = TcpListener::bind(address).await?;
     let addr = listener.local_addr()?;
-    let reflection = tonic_reflection::server::Builder::configure()
-        .register_encoded_file_descriptor_set(pr3_proto::v1::FILE_DESCRIPTOR_SET)
-        .build_v1()
-        .map_err(|e| std::io::Error::other(format!("reflection service: {e}")))?;
+    // Both reflection versions: grpcurl asks v1 first, many clients (grpcio's
+    // reflection database, older tools) only v1alpha.
+    let reflection = || {
+        tonic_reflection::server::Builder::configure()
+            .register_encoded_file_descriptor_set(pr3_proto::v1::FILE_DESCRIPTOR_SET)
+    };
+    let reflection_error = |e| std::io::Error::other(format!("reflection service: {e}"));
+    let reflection_v1alpha = reflection().build_v1alpha().map_err(reflection_error)?;
+    let reflection = reflection().build_v1().map_err(reflection_error)?;
     let camera = SimulatedCamera { scene, state, frames: AtomicU64::new(0) };
     let server = tonic::transport::Server::builder()
         .add_service(CameraServiceServer::new(camera))
         .add_service(reflection)
+        .add_service(reflection_v1alpha)
         // No Nagle: a small reply would otherwise wait for the client's delayed ACK (40 ms).
         .serve_with_incoming(tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)));
     let task = tokio::spawn(async move {
