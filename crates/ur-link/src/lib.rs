@@ -10,4 +10,4 @@ mod session;
 
 pub use motion::{MotionClient, MotionError, Tolerance, CONTROL_PROGRAM};
 pub use receiver::{spawn_receiver, LinkState};
-pub use session::{RtdeConfig, RtdeError, RtdeSession, StateSample};
+pub use session::{RtdeConfig, RtdeError, RtdeSession, SessionReader, SessionWriter, StateSample};

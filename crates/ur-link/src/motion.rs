@@ -1,12 +1,19 @@
 //! The motion API: move_l / move_j to a target through the project's control
 //! program (`pr3_control.script`, register map `ur_rtde::control_program`), with a
 //! timeout on every move and a specific error for every way a move can end badly.
+//!
+//! A task drains the RTDE stream all the time, so the state the client reports and
+//! decides on is always the newest package, never one that waited in a socket buffer
+//! while the client was idle.
 
-use crate::session::{RtdeConfig, RtdeError, RtdeSession, StateSample};
+use crate::session::{RtdeConfig, RtdeError, RtdeSession, SessionWriter, StateSample};
+use std::sync::Arc;
 use std::time::Duration;
+use tokio::sync::watch;
+use tokio::task::JoinHandle;
 use ur_kinematics::{Joints, TcpPose, UR5E};
 use ur_rtde::control_program as reg;
-use ur_rtde::modes::{RobotMode, RuntimeState};
+use ur_rtde::modes::{RobotMode, RuntimeState, SafetyMode};
 use ur_rtde::Value;
 
 /// The project's control program, to send to the script port before moving.
@@ -33,6 +40,8 @@ pub enum MotionError {
     Rtde(#[from] RtdeError),
     #[error("the arm is not ready to move: robot mode {0:?} (power it on and release the brakes)")]
     NotReady(RobotMode),
+    #[error("the arm may not move: safety mode {0:?}")]
+    Unsafe(SafetyMode),
     #[error("the control program is not running (runtime state {0:?}): send CONTROL_PROGRAM first")]
     ProgramNotRunning(RuntimeState),
     #[error("protective stop during the move; the arm stopped at {at:?}")]
@@ -57,10 +66,24 @@ pub enum MotionError {
 
 /// A connection that moves the arm.
 pub struct MotionClient {
-    session: RtdeSession,
+    writer: SessionWriter,
+    /// The newest data package, as the reader task last received it.
+    state: watch::Receiver<Arc<StateSample>>,
+    /// The reader task; it ends with the error that ended the stream.
+    reader: Option<JoinHandle<RtdeError>>,
+    /// Why the stream ended, once it has.
+    ended: Option<String>,
+    address: String,
     sequence: i32,
     watchdog: i32,
-    latest: StateSample,
+}
+
+impl Drop for MotionClient {
+    fn drop(&mut self) {
+        if let Some(reader) = &self.reader {
+            reader.abort();
+        }
+    }
 }
 
 /// The outputs the motion client reads.
@@ -104,20 +127,72 @@ impl MotionClient {
             stale_after: Duration::from_millis(200),
         };
         let mut session = RtdeSession::connect(&cfg).await?;
-        let latest = session.next().await?;
+        let first = session.next().await?;
         // Continue the program's sequence numbers rather than repeat one.
-        let sequence = int(&latest, reg::OUT_SEQUENCE) as i32;
-        Ok(Self { session, sequence, watchdog: 0, latest })
+        let sequence = int(&first, reg::OUT_SEQUENCE) as i32;
+        let (mut reader, writer) = session.into_split();
+        let (tx, state) = watch::channel(Arc::new(first));
+        let reader = tokio::spawn(async move {
+            loop {
+                match reader.next().await {
+                    Ok(sample) => {
+                        if tx.send(Arc::new(sample)).is_err() {
+                            return RtdeError::Protocol { address: String::new(), what: "client dropped".into() };
+                        }
+                    }
+                    Err(e) => return e,
+                }
+            }
+        });
+        Ok(Self { writer, state, reader: Some(reader), ended: None, address: address.into(), sequence, watchdog: 0 })
     }
 
-    /// The TCP pose of the latest state.
+    /// The newest state.
+    fn latest(&self) -> Arc<StateSample> {
+        Arc::clone(&self.state.borrow())
+    }
+
+    /// The TCP pose of the newest state.
     pub fn tcp_pose(&self) -> TcpPose {
-        TcpPose(six(&self.latest, "actual_TCP_pose"))
+        TcpPose(six(&self.latest(), "actual_TCP_pose"))
     }
 
-    /// The joint angles of the latest state.
+    /// The joint angles of the newest state.
     pub fn joints(&self) -> Joints {
-        six(&self.latest, "actual_q")
+        six(&self.latest(), "actual_q")
+    }
+
+    pub fn robot_mode(&self) -> RobotMode {
+        RobotMode::from_number(int(&self.latest(), "robot_mode")).unwrap_or(RobotMode::Disconnected)
+    }
+
+    pub fn safety_mode(&self) -> SafetyMode {
+        SafetyMode::from_number(int(&self.latest(), "safety_mode")).unwrap_or(SafetyMode::UndefinedSafetyMode)
+    }
+
+    /// The runtime state of the controller's program.
+    pub fn runtime_state(&self) -> RuntimeState {
+        RuntimeState::from_number(int(&self.latest(), "runtime_state")).unwrap_or(RuntimeState::Stopped)
+    }
+
+    /// Waits for a package newer than the last one this client acted on.
+    async fn next(&mut self) -> Result<Arc<StateSample>, MotionError> {
+        if self.state.changed().await.is_ok() {
+            return Ok(Arc::clone(&self.state.borrow_and_update()));
+        }
+        // The reader ended: its error the first time, a reminder after that.
+        if let Some(reader) = self.reader.take() {
+            let error = reader.await.unwrap_or_else(|e| RtdeError::Protocol {
+                address: self.address.clone(),
+                what: format!("the receive task failed: {e}"),
+            });
+            self.ended = Some(error.to_string());
+            return Err(MotionError::Rtde(error));
+        }
+        Err(MotionError::Rtde(RtdeError::Protocol {
+            address: self.address.clone(),
+            what: format!("the session ended earlier ({}); connect again", self.ended.as_deref().unwrap_or("?")),
+        }))
     }
 
     /// Moves the TCP in a straight line to `target` (m/s, m/s²).
@@ -158,9 +233,8 @@ impl MotionClient {
         if !(deceleration.is_finite() && deceleration > 0.0) {
             return Err(MotionError::BadDeceleration(deceleration));
         }
-        self.latest = self.session.next().await?;
-        let mode = RobotMode::from_number(int(&self.latest, "robot_mode")).unwrap_or(RobotMode::Disconnected);
-        if mode != RobotMode::Running || self.runtime() != RuntimeState::Playing {
+        self.next().await?;
+        if self.robot_mode() != RobotMode::Running || self.runtime_state() != RuntimeState::Playing {
             return Ok(self.tcp_pose());
         }
         self.run(reg::CMD_STOP, self.tcp_pose().0, 0.0, deceleration, timeout).await?;
@@ -189,11 +263,17 @@ impl MotionClient {
         if target.iter().chain([&v, &a]).any(|x| !x.is_finite()) {
             return Err(MotionError::BadTarget(target));
         }
-        let mode = RobotMode::from_number(int(&self.latest, "robot_mode")).unwrap_or(RobotMode::Disconnected);
+        // Decide on the newest state, and follow only packages newer than it.
+        self.state.borrow_and_update();
+        let mode = self.robot_mode();
         if mode != RobotMode::Running {
             return Err(MotionError::NotReady(mode));
         }
-        let runtime = self.runtime();
+        let safety = self.safety_mode();
+        if !safety.allows_motion() {
+            return Err(MotionError::Unsafe(safety));
+        }
+        let runtime = self.runtime_state();
         if runtime != RuntimeState::Playing {
             return Err(MotionError::ProgramNotRunning(runtime));
         }
@@ -204,17 +284,17 @@ impl MotionClient {
                 break Err(MotionError::Timeout { seconds: timeout.as_secs_f64() });
             }
             self.send(command, target, v, a).await?;
-            self.latest = self.session.next().await?;
-            let bits = int(&self.latest, "safety_status_bits");
-            let at = six(&self.latest, "actual_TCP_pose");
+            let sample = self.next().await?;
+            let bits = int(&sample, "safety_status_bits");
+            let at = six(&sample, "actual_TCP_pose");
             if bits & (1 << 7) != 0 {
                 break Err(MotionError::EmergencyStop { at });
             }
             if bits & (1 << 2) != 0 {
                 break Err(MotionError::ProtectiveStop { at });
             }
-            let state = int(&self.latest, reg::OUT_STATE) as i32;
-            let runtime = self.runtime();
+            let state = int(&sample, reg::OUT_STATE) as i32;
+            let runtime = self.runtime_state();
             if runtime != RuntimeState::Playing {
                 break Err(if state == reg::STATE_WATCHDOG {
                     MotionError::Watchdog { timeout_s: reg::WATCHDOG_TIMEOUT_S }
@@ -222,7 +302,7 @@ impl MotionClient {
                     MotionError::ProgramStopped(runtime)
                 });
             }
-            if int(&self.latest, reg::OUT_SEQUENCE) as i32 == self.sequence {
+            if int(&sample, reg::OUT_SEQUENCE) as i32 == self.sequence {
                 match state {
                     reg::STATE_DONE => break Ok(()),
                     reg::STATE_UNKNOWN_COMMAND => break Err(MotionError::UnknownCommand(command)),
@@ -235,14 +315,10 @@ impl MotionClient {
         result
     }
 
-    fn runtime(&self) -> RuntimeState {
-        RuntimeState::from_number(int(&self.latest, "runtime_state")).unwrap_or(RuntimeState::Stopped)
-    }
-
     async fn send(&mut self, command: i32, target: [f64; 6], v: f64, a: f64) -> Result<(), RtdeError> {
         self.watchdog = self.watchdog.wrapping_add(1);
         let mut values = vec![Value::Int32(command), Value::Int32(self.sequence), Value::Int32(self.watchdog)];
         values.extend(target.iter().chain([&v, &a]).map(|x| Value::Double(*x)));
-        self.session.send_inputs(0, &values).await
+        self.writer.send_inputs(0, &values).await
     }
 }

@@ -3,6 +3,7 @@
 use std::collections::HashMap;
 use std::time::Duration;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::net::tcp::{OwnedReadHalf, OwnedWriteHalf};
 use tokio::net::TcpStream;
 use ur_rtde::{decode, encode, CodecError, Direction, Package, Recipe, Value, PROTOCOL_VERSION};
 
@@ -98,14 +99,28 @@ impl StateSample {
 
 /// A started session: outputs stream in, inputs can be written.
 pub struct RtdeSession {
+    reader: SessionReader,
+    writer: SessionWriter,
+    pub controller_version: (u32, u32, u32, u32),
+}
+
+/// The receiving half of a session ([`RtdeSession::into_split`]): data packages in,
+/// so that a task can drain the stream while another writes inputs.
+pub struct SessionReader {
     address: String,
-    stream: TcpStream,
+    read: OwnedReadHalf,
     buf: Vec<u8>,
     timeout: Duration,
     stale_after: Duration,
-    pub controller_version: (u32, u32, u32, u32),
-    pub output: Recipe,
-    pub inputs: Vec<Recipe>,
+    output: Recipe,
+}
+
+/// The sending half of a session: input data packages out.
+pub struct SessionWriter {
+    address: String,
+    write: OwnedWriteHalf,
+    timeout: Duration,
+    inputs: Vec<Recipe>,
 }
 
 impl RtdeSession {
@@ -122,58 +137,87 @@ impl RtdeSession {
             })?
             .map_err(|source| RtdeError::Io { address: address.clone(), source })?;
         let _ = stream.set_nodelay(true);
-        let empty = Recipe { id: 0, fields: vec![] };
+        let (read, write) = stream.into_split();
         let mut s = Self {
-            address,
-            stream,
-            buf: Vec::new(),
-            timeout: cfg.timeout,
-            stale_after: cfg.stale_after,
+            reader: SessionReader {
+                address: address.clone(),
+                read,
+                buf: Vec::new(),
+                timeout: cfg.timeout,
+                stale_after: cfg.stale_after,
+                output: Recipe { id: 0, fields: vec![] },
+            },
+            writer: SessionWriter { address, write, timeout: cfg.timeout, inputs: vec![] },
             controller_version: (0, 0, 0, 0),
-            output: empty,
-            inputs: vec![],
         };
         match s.request(Package::RequestProtocolVersion { version: PROTOCOL_VERSION }, "protocol version").await? {
             Package::ProtocolVersionReply { accepted: true } => {}
             Package::ProtocolVersionReply { accepted: false } => {
-                return Err(RtdeError::VersionRefused { address: s.address })
+                return Err(RtdeError::VersionRefused { address: s.reader.address })
             }
-            other => return Err(s.unexpected("protocol version", &other)),
+            other => return Err(s.reader.unexpected("protocol version", &other)),
         }
         match s.request(Package::GetControllerVersion, "controller version").await? {
             Package::ControllerVersion { major, minor, bugfix, build } => {
                 s.controller_version = (major, minor, bugfix, build)
             }
-            other => return Err(s.unexpected("controller version", &other)),
+            other => return Err(s.reader.unexpected("controller version", &other)),
         }
         let setup = Package::SetupOutputs { frequency: cfg.frequency, names: cfg.outputs.clone() };
         match s.request(setup, "output setup").await? {
             Package::SetupOutputsReply { recipe_id, answers } => {
-                s.output = Recipe::from_setup(&cfg.outputs, recipe_id, &answers)
-                    .map_err(|source| RtdeError::Recipe { address: s.address.clone(), what: "output", source })?;
+                s.reader.output = Recipe::from_setup(&cfg.outputs, recipe_id, &answers)
+                    .map_err(|source| RtdeError::Recipe { address: s.reader.address.clone(), what: "output", source })?;
             }
-            other => return Err(s.unexpected("output setup", &other)),
+            other => return Err(s.reader.unexpected("output setup", &other)),
         }
         for names in &cfg.inputs {
             match s.request(Package::SetupInputs { names: names.clone() }, "input setup").await? {
                 Package::SetupInputsReply { recipe_id, answers } => {
                     let recipe = Recipe::from_setup(names, recipe_id, &answers)
-                        .map_err(|source| RtdeError::Recipe { address: s.address.clone(), what: "input", source })?;
-                    s.inputs.push(recipe);
+                        .map_err(|source| RtdeError::Recipe { address: s.reader.address.clone(), what: "input", source })?;
+                    s.writer.inputs.push(recipe);
                 }
-                other => return Err(s.unexpected("input setup", &other)),
+                other => return Err(s.reader.unexpected("input setup", &other)),
             }
         }
         match s.request(Package::Start, "start").await? {
             Package::StartReply { accepted: true } => Ok(s),
             Package::StartReply { accepted: false } => Err(RtdeError::Protocol {
-                address: s.address,
+                address: s.reader.address,
                 what: "the controller refused to start streaming".into(),
             }),
-            other => Err(s.unexpected("start", &other)),
+            other => Err(s.reader.unexpected("start", &other)),
         }
     }
 
+    /// The next data package of the output recipe ([`SessionReader::next`]).
+    pub async fn next(&mut self) -> Result<StateSample, RtdeError> {
+        self.reader.next().await
+    }
+
+    /// Writes the values of input recipe `index` ([`SessionWriter::send_inputs`]).
+    pub async fn send_inputs(&mut self, index: usize, values: &[Value]) -> Result<(), RtdeError> {
+        self.writer.send_inputs(index, values).await
+    }
+
+    /// The output recipe the controller set up.
+    pub fn output(&self) -> &Recipe {
+        &self.reader.output
+    }
+
+    /// The two halves, to read and write from different tasks.
+    pub fn into_split(self) -> (SessionReader, SessionWriter) {
+        (self.reader, self.writer)
+    }
+
+    async fn request(&mut self, package: Package, what: &str) -> Result<Package, RtdeError> {
+        self.writer.write(&package, what).await?;
+        self.reader.read_package(what, self.reader.timeout).await
+    }
+}
+
+impl SessionReader {
     /// The next data package of the output recipe; text messages are logged and
     /// skipped. A stream silent for `stale_after` is an error.
     pub async fn next(&mut self) -> Result<StateSample, RtdeError> {
@@ -199,34 +243,6 @@ impl RtdeSession {
         }
     }
 
-    /// Writes the values of input recipe `index` (in the order of its names).
-    pub async fn send_inputs(&mut self, index: usize, values: &[Value]) -> Result<(), RtdeError> {
-        let recipe = self.inputs.get(index).ok_or_else(|| RtdeError::Protocol {
-            address: self.address.clone(),
-            what: format!("no input recipe {index} (this session has {})", self.inputs.len()),
-        })?;
-        let package = recipe.encode(values).map_err(|e| RtdeError::Codec(e, self.address.clone()))?;
-        self.write(&package, "input data").await
-    }
-
-    async fn request(&mut self, package: Package, what: &str) -> Result<Package, RtdeError> {
-        self.write(&package, what).await?;
-        self.read_package(what, self.timeout).await
-    }
-
-    async fn write(&mut self, package: &Package, what: &str) -> Result<(), RtdeError> {
-        let bytes = encode(package).map_err(|e| RtdeError::Codec(e, self.address.clone()))?;
-        let address = self.address.clone();
-        tokio::time::timeout(self.timeout, self.stream.write_all(&bytes))
-            .await
-            .map_err(|_| RtdeError::Timeout {
-                address: address.clone(),
-                what: what.into(),
-                seconds: self.timeout.as_secs_f64(),
-            })?
-            .map_err(|source| RtdeError::transport(address, what, source))
-    }
-
     async fn read_package(&mut self, what: &str, limit: Duration) -> Result<Package, RtdeError> {
         let deadline = tokio::time::Instant::now() + limit;
         loop {
@@ -237,7 +253,7 @@ impl RtdeSession {
                 return Ok(package);
             }
             let mut chunk = [0u8; 8192];
-            let n = tokio::time::timeout_at(deadline, self.stream.read(&mut chunk))
+            let n = tokio::time::timeout_at(deadline, self.read.read(&mut chunk))
                 .await
                 .map_err(|_| RtdeError::Timeout {
                     address: self.address.clone(),
@@ -257,5 +273,30 @@ impl RtdeSession {
             address: self.address.clone(),
             what: format!("expected the {what} reply, got {package:?}"),
         }
+    }
+}
+
+impl SessionWriter {
+    /// Writes the values of input recipe `index` (in the order of its names).
+    pub async fn send_inputs(&mut self, index: usize, values: &[Value]) -> Result<(), RtdeError> {
+        let recipe = self.inputs.get(index).ok_or_else(|| RtdeError::Protocol {
+            address: self.address.clone(),
+            what: format!("no input recipe {index} (this session has {})", self.inputs.len()),
+        })?;
+        let package = recipe.encode(values).map_err(|e| RtdeError::Codec(e, self.address.clone()))?;
+        self.write(&package, "input data").await
+    }
+
+    async fn write(&mut self, package: &Package, what: &str) -> Result<(), RtdeError> {
+        let bytes = encode(package).map_err(|e| RtdeError::Codec(e, self.address.clone()))?;
+        let address = self.address.clone();
+        tokio::time::timeout(self.timeout, self.write.write_all(&bytes))
+            .await
+            .map_err(|_| RtdeError::Timeout {
+                address: address.clone(),
+                what: what.into(),
+                seconds: self.timeout.as_secs_f64(),
+            })?
+            .map_err(|source| RtdeError::transport(address, what, source))
     }
 }

@@ -204,3 +204,23 @@ async fn stop_when_nothing_moves_returns_the_pose() {
     // The program still takes moves afterwards.
     client.move_l(offset(here, 0.0, 0.0, 0.01), 0.1, 1.0, Tolerance::default(), T).await.unwrap();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_idle_client_sees_the_newest_state_and_refuses_to_move_in_a_stop() {
+    let (sim, mut client) = ready().await;
+    // While the client is idle the controller's state changes: an arm moved by
+    // hand, then a protective stop. 500 ms is 250 packages.
+    let moved = offset(client.tcp_pose(), 0.03, 0.0, 0.0);
+    sim.state.lock().unwrap().actual_tcp_pose = moved.0;
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    assert_eq!(client.tcp_pose(), moved, "the newest package, not the one after the last move");
+    sim.state.lock().unwrap().protective_stop();
+    tokio::time::sleep(Duration::from_millis(50)).await;
+    assert_eq!(client.safety_mode(), ur_rtde::modes::SafetyMode::ProtectiveStop);
+    let err = client.move_l(offset(moved, 0.0, 0.0, 0.01), 0.1, 1.0, Tolerance::default(), T).await.unwrap_err();
+    assert!(matches!(err, MotionError::Unsafe(ur_rtde::modes::SafetyMode::ProtectiveStop)), "{err}");
+    // Refused before anything was commanded.
+    let s = sim.state.lock().unwrap();
+    assert!(s.motion.is_none());
+    assert_ne!(s.inputs.get(reg::IN_COMMAND), Some(&Value::Int32(reg::CMD_MOVEL)));
+}

@@ -24,7 +24,7 @@ async fn handshake_then_the_simulated_state_streams_in() {
     let cfg = RtdeConfig::orchestrator(&server.rtde_addr().to_string(), 500.0);
     let mut session = RtdeSession::connect(&cfg).await.unwrap();
     assert_eq!(session.controller_version.0, 5);
-    assert_eq!(session.output.id, 1);
+    assert_eq!(session.output().id, 1);
     let first = session.next().await.unwrap();
     assert_eq!(first.get("robot_mode"), Some(&Value::Int32(7)));
     assert_eq!(first.get("actual_TCP_pose"), Some(&Value::Vector6d([0.4, -0.1, 0.3, 0.0, 3.1, 0.0])));
