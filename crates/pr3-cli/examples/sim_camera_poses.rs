@@ -62,6 +62,9 @@ async fn main() -> Result<()> {
         errors.push(e);
     }
     let m = PoseMetrics::aggregate(&errors).context("no captures")?;
-    eprintln!("simulated camera, {n} captures: APE {:.2} px, AAE {:.2} deg, SR {:.1} % (448x300 scale)", m.ape, m.aae, m.sr);
+    eprintln!(
+        "simulated camera, {n} captures: APE {:.2} px, AAE {:.2} deg, SR {:.1} % (448x300 scale)",
+        m.ape, m.aae, m.sr
+    );
     Ok(())
 }

@@ -107,7 +107,6 @@ impl DashboardClient {
         let reply = self.send(&command).await?;
         Ok(pick(reply).unwrap_or_else(|| unreachable!("{} parses to its own reply kind", command.text())))
     }
-
 }
 
 /// Connects and checks the greeting.

@@ -58,7 +58,9 @@ pub enum DashboardError {
     /// A command sent whose reply did not come in time: whether it took effect is
     /// unknown. The client closes the connection (a late reply would otherwise be
     /// read as the next command's) and the next command opens a new one.
-    #[error("dashboard `{command}`: no reply within {seconds:.1} s; it may still take effect (the next command reconnects)")]
+    #[error(
+        "dashboard `{command}`: no reply within {seconds:.1} s; it may still take effect (the next command reconnects)"
+    )]
     NoReply { command: String, seconds: f64 },
     #[error("dashboard connection closed by the controller during {what}")]
     Closed { what: String },

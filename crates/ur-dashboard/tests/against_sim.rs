@@ -52,7 +52,8 @@ async fn power_brakes_program_and_protective_stop() {
 #[tokio::test]
 async fn a_slow_controller_is_no_reply_and_the_next_command_reconnects() {
     let sim = Simulator::start(&Ports::ephemeral()).await.unwrap();
-    let mut dash = DashboardClient::connect(&sim.dashboard_addr().to_string(), Duration::from_millis(300)).await.unwrap();
+    let mut dash =
+        DashboardClient::connect(&sim.dashboard_addr().to_string(), Duration::from_millis(300)).await.unwrap();
     sim.state.lock().unwrap().reply_delay = Duration::from_millis(1000);
     let started = Instant::now();
     let err = dash.power_on().await.unwrap_err();
@@ -64,5 +65,8 @@ async fn a_slow_controller_is_no_reply_and_the_next_command_reconnects() {
     sim.state.lock().unwrap().reply_delay = Duration::ZERO;
     tokio::time::sleep(Duration::from_millis(1100)).await;
     let mode = dash.robot_mode().await.unwrap();
-    assert!(matches!(mode, RobotMode::PowerOn | RobotMode::Idle | RobotMode::Booting | RobotMode::PowerOff), "{mode:?}");
+    assert!(
+        matches!(mode, RobotMode::PowerOn | RobotMode::Idle | RobotMode::Booting | RobotMode::PowerOff),
+        "{mode:?}"
+    );
 }

@@ -79,7 +79,9 @@ impl RtdeError {
     fn transport(address: String, what: &str, source: std::io::Error) -> Self {
         use std::io::ErrorKind::*;
         match source.kind() {
-            ConnectionReset | ConnectionAborted | BrokenPipe | UnexpectedEof => Self::Closed { address, what: what.into() },
+            ConnectionReset | ConnectionAborted | BrokenPipe | UnexpectedEof => {
+                Self::Closed { address, what: what.into() }
+            }
             _ => Self::Io { address, source },
         }
     }
@@ -166,16 +168,18 @@ impl RtdeSession {
         let setup = Package::SetupOutputs { frequency: cfg.frequency, names: cfg.outputs.clone() };
         match s.request(setup, "output setup").await? {
             Package::SetupOutputsReply { recipe_id, answers } => {
-                s.reader.output = Recipe::from_setup(&cfg.outputs, recipe_id, &answers)
-                    .map_err(|source| RtdeError::Recipe { address: s.reader.address.clone(), what: "output", source })?;
+                s.reader.output = Recipe::from_setup(&cfg.outputs, recipe_id, &answers).map_err(|source| {
+                    RtdeError::Recipe { address: s.reader.address.clone(), what: "output", source }
+                })?;
             }
             other => return Err(s.reader.unexpected("output setup", &other)),
         }
         for names in &cfg.inputs {
             match s.request(Package::SetupInputs { names: names.clone() }, "input setup").await? {
                 Package::SetupInputsReply { recipe_id, answers } => {
-                    let recipe = Recipe::from_setup(names, recipe_id, &answers)
-                        .map_err(|source| RtdeError::Recipe { address: s.reader.address.clone(), what: "input", source })?;
+                    let recipe = Recipe::from_setup(names, recipe_id, &answers).map_err(|source| {
+                        RtdeError::Recipe { address: s.reader.address.clone(), what: "input", source }
+                    })?;
                     s.writer.inputs.push(recipe);
                 }
                 other => return Err(s.reader.unexpected("input setup", &other)),

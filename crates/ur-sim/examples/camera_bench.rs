@@ -49,7 +49,11 @@ async fn main() -> Result<(), Box<dyn std::error::Error>> {
     summary("render, simulator running", times, w as usize * h as usize * 3);
     let mut client = CameraServiceClient::connect(format!("http://{}", sim.camera_addr().unwrap())).await?;
     client = client.max_decoding_message_size(64 << 20);
-    for (name, encoding) in [("capture JPEG", ImageEncoding::Jpeg), ("capture PNG", ImageEncoding::Png), ("capture JPEG", ImageEncoding::Jpeg)] {
+    for (name, encoding) in [
+        ("capture JPEG", ImageEncoding::Jpeg),
+        ("capture PNG", ImageEncoding::Png),
+        ("capture JPEG", ImageEncoding::Jpeg),
+    ] {
         let (mut times, mut bytes) = (Vec::new(), 0);
         for _ in 0..n {
             let t = Instant::now();

@@ -92,7 +92,11 @@ impl CameraService for SimulatedCamera {
         let quality = match request.jpeg_quality {
             0 => DEFAULT_JPEG_QUALITY,
             q @ 1..=100 => q as u8,
-            q => return Err(Status::invalid_argument(format!("jpeg_quality {q}: must be 1-100, or 0 for {DEFAULT_JPEG_QUALITY}"))),
+            q => {
+                return Err(Status::invalid_argument(format!(
+                    "jpeg_quality {q}: must be 1-100, or 0 for {DEFAULT_JPEG_QUALITY}"
+                )))
+            }
         };
         // The exposure: the pose and time of this instant; rendering comes after,
         // off the async threads and without holding the controller's state.
@@ -119,7 +123,14 @@ impl CameraService for SimulatedCamera {
         let [x, y, z, rx, ry, rz] = TcpPose::from_isometry(&scene.geometry().camera_in_flange).0;
         Ok(Response::new(CameraInfo {
             name: format!("ur-sim simulated camera ({} scene)", scene.name()),
-            intrinsics: Some(CameraIntrinsics { fx: c.fx, fy: c.fy, cx: c.cx, cy: c.cy, width: c.width, height: c.height }),
+            intrinsics: Some(CameraIntrinsics {
+                fx: c.fx,
+                fy: c.fy,
+                cx: c.cx,
+                cy: c.cy,
+                width: c.width,
+                height: c.height,
+            }),
             camera_in_flange: Some(Pose { x, y, z, rx, ry, rz }),
         }))
     }
@@ -127,7 +138,8 @@ impl CameraService for SimulatedCamera {
 
 fn encode(rgb: &image::RgbImage, encoding: ImageEncoding, quality: u8) -> Result<Image, Status> {
     let mut data = Vec::new();
-    let failed = |e: &dyn std::fmt::Display| Status::internal(format!("encoding the image as {encoding:?} failed: {e}"));
+    let failed =
+        |e: &dyn std::fmt::Display| Status::internal(format!("encoding the image as {encoding:?} failed: {e}"));
     match encoding {
         // jpeg-encoder: several times faster than the image crate's JPEG encoder.
         ImageEncoding::Jpeg => {

@@ -60,7 +60,12 @@ async fn jpeg_captures_honour_the_quality() {
     assert_eq!(low.encoding(), ImageEncoding::Jpeg);
     assert_eq!(image::guess_format(&high.data).unwrap(), image::ImageFormat::Jpeg);
     assert_eq!(decode(&high.data).dimensions(), (896, 600));
-    assert!(low.data.len() < high.data.len(), "quality 30: {} bytes, default 92: {} bytes", low.data.len(), high.data.len());
+    assert!(
+        low.data.len() < high.data.len(),
+        "quality 30: {} bytes, default 92: {} bytes",
+        low.data.len(),
+        high.data.len()
+    );
 }
 
 #[tokio::test]
@@ -69,7 +74,8 @@ async fn bad_requests_are_refused_naming_the_field() {
     let e = client.capture(CaptureRequest { encoding: 7, jpeg_quality: 0 }).await.unwrap_err();
     assert_eq!(e.code(), tonic::Code::InvalidArgument);
     assert!(e.message().contains("encoding 7"), "{}", e.message());
-    let e = client.capture(CaptureRequest { encoding: ImageEncoding::Jpeg.into(), jpeg_quality: 101 }).await.unwrap_err();
+    let e =
+        client.capture(CaptureRequest { encoding: ImageEncoding::Jpeg.into(), jpeg_quality: 101 }).await.unwrap_err();
     assert_eq!(e.code(), tonic::Code::InvalidArgument);
     assert!(e.message().contains("jpeg_quality 101"), "{}", e.message());
 }
@@ -93,9 +99,13 @@ async fn reflection_lists_the_camera_service() {
     use tonic_reflection::pb::v1::server_reflection_response::MessageResponse;
     use tonic_reflection::pb::v1::ServerReflectionRequest;
     let (sim, _) = simulator().await;
-    let channel = Channel::from_shared(format!("http://{}", sim.camera_addr().unwrap())).unwrap().connect().await.unwrap();
+    let channel =
+        Channel::from_shared(format!("http://{}", sim.camera_addr().unwrap())).unwrap().connect().await.unwrap();
     let mut client = ServerReflectionClient::new(channel);
-    let request = ServerReflectionRequest { host: String::new(), message_request: Some(MessageRequest::ListServices(String::new())) };
+    let request = ServerReflectionRequest {
+        host: String::new(),
+        message_request: Some(MessageRequest::ListServices(String::new())),
+    };
     let mut replies = client.server_reflection_info(tokio_stream::iter([request])).await.unwrap().into_inner();
     let reply = replies.message().await.unwrap().unwrap();
     let Some(MessageResponse::ListServicesResponse(list)) = reply.message_response else { panic!("{reply:?}") };

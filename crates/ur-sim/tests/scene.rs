@@ -123,7 +123,8 @@ fn an_oblique_view_sees_the_object_texture_where_the_pinhole_projects_it() {
     // tilted 20° about its x axis and 10° about its y axis from looking straight down.
     let p0_camera = scene.camera_pose(&p0(&scene));
     let rotation = p0_camera.rotation * UnitQuaternion::from_euler_angles(20f64.to_radians(), 10f64.to_radians(), 0.0);
-    let reference = Vector3::new(scene.object.x, scene.object.y, scene.platform_z() + dataset.meta.reference_height_m.unwrap());
+    let reference =
+        Vector3::new(scene.object.x, scene.object.y, scene.platform_z() + dataset.meta.reference_height_m.unwrap());
     let camera = Isometry3::from_parts(Translation3::from(reference - rotation * Vector3::z() * 0.8), rotation);
     let tcp = TcpPose::from_isometry(&(camera * scene.geometry().camera_in_flange.inverse()));
     let truth = scene.ground_truth(&tcp);
@@ -141,7 +142,8 @@ fn an_oblique_view_sees_the_object_texture_where_the_pinhole_projects_it() {
         let mut n = 0;
         for y in (4..596).step_by(3) {
             for x in (4..892).step_by(3) {
-                let interior = (x - 4..=x + 4).all(|i| (y - 4..=y + 4).all(|j| dataset.mask.get_pixel(i, j).0[0] == 255));
+                let interior =
+                    (x - 4..=x + 4).all(|i| (y - 4..=y + 4).all(|j| dataset.mask.get_pixel(i, j).0[0] == 255));
                 if !interior {
                     continue;
                 }

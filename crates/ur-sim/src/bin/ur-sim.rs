@@ -4,7 +4,7 @@
 
 use clap::Parser;
 use std::path::PathBuf;
-use ur_sim::scene::{Lighting, Scene, SceneGeometry};
+use ur_sim::scene::{Lighting, ObjectPose, Scene, SceneGeometry};
 use ur_sim::{Ports, Simulator};
 
 /// Simulated UR e-Series controller: RTDE, dashboard and script ports, and a camera.
@@ -20,6 +20,10 @@ struct Args {
     /// Dashboard port (the controller's is 29999; 0 = any free port).
     #[arg(long, default_value_t = 29999)]
     dashboard_port: u16,
+    /// Script ports: primary, secondary, real-time (the controller's are 30001,
+    /// 30002, 30003; 0 = any free port).
+    #[arg(long, value_delimiter = ',', num_args = 1.., default_value = "30001,30002,30003")]
+    script_ports: Vec<u16>,
     /// A data set folder (e.g. data/duck) whose object and platform the simulated
     /// camera sees; without it there is no camera.
     #[arg(long)]
@@ -30,6 +34,20 @@ struct Args {
     /// Capture-to-capture light and noise variation: 0 = none, 1 = mild.
     #[arg(long, default_value_t = 1.0)]
     light_variation: f64,
+    /// Where the object lies, in the robot base frame: X,Y (m) of its reference
+    /// point and its angle about the base z axis (degrees). Default: where it lay
+    /// in the annotated image, as the camera at P0 sees it.
+    #[arg(long, value_name = "X,Y,DEG", value_parser = object_pose, allow_hyphen_values = true)]
+    object_pose: Option<ObjectPose>,
+}
+
+fn object_pose(text: &str) -> Result<ObjectPose, String> {
+    let numbers: Vec<f64> =
+        text.split(',').map(|s| s.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|e| e.to_string())?;
+    match numbers.as_slice() {
+        &[x, y, deg] if numbers.iter().all(|n| n.is_finite()) => Ok(ObjectPose { x, y, alpha: deg.to_radians() }),
+        _ => Err(format!("expected three finite numbers X,Y,DEG, got {text:?}")),
+    }
 }
 
 #[tokio::main]
@@ -48,11 +66,15 @@ async fn run(args: Args) -> Result<(), String> {
     if !(args.light_variation.is_finite() && args.light_variation >= 0.0) {
         return Err(format!("--light-variation {}: must be 0 or more", args.light_variation));
     }
+    if args.scene.is_none() && args.object_pose.is_some() {
+        return Err("--object-pose needs --scene".into());
+    }
     let ports = Ports {
+        host: args.bind.clone(),
         rtde: args.rtde_port,
         dashboard: args.dashboard_port,
+        script: args.script_ports.clone(),
         camera: args.camera_port,
-        ..Ports::standard(&args.bind)
     };
     let sim = match &args.scene {
         Some(folder) => {
@@ -60,15 +82,26 @@ async fn run(args: Args) -> Result<(), String> {
             let mut scene =
                 Scene::from_dataset(&dataset, SceneGeometry::default()).map_err(|e| format!("--scene: {e}"))?;
             scene.lighting = Lighting { strength: args.light_variation, ..Lighting::default() };
+            if let Some(pose) = args.object_pose {
+                scene.object = pose;
+            }
             Simulator::start_with_scene(&ports, scene).await
         }
         None => Simulator::start(&ports).await,
     }
     .map_err(|e| format!("cannot start the simulator: {e}"))?;
     let script: Vec<String> = sim.script.iter().map(|s| s.local_addr().port().to_string()).collect();
-    let camera = match sim.camera_addr() {
-        Some(addr) => format!("camera (gRPC pr3.v1.CameraService) on {addr}"),
-        None => "no camera (--scene DATASET adds one)".into(),
+    let camera = match (sim.camera_addr(), &sim.scene) {
+        (Some(addr), Some(scene)) => {
+            let o = scene.lock().expect("scene lock").object;
+            format!(
+                "camera (gRPC pr3.v1.CameraService) on {addr}, object at x {:.4} m, y {:.4} m, {:.2}°",
+                o.x,
+                o.y,
+                o.alpha.to_degrees()
+            )
+        }
+        _ => "no camera (--scene DATASET adds one)".into(),
     };
     eprintln!(
         "ur-sim: RTDE on {}, dashboard on {}, script ports {}, {camera}; Ctrl-C stops",

@@ -36,10 +36,8 @@ impl Lighting {
         let direction = rng.gen_range(0.0..std::f64::consts::TAU);
         let amplitude = s * rng.gen_range(0.0..=0.05);
         // A gradient of `amplitude` from the image centre to its edge along `direction`.
-        let gradient = [
-            2.0 * amplitude * direction.cos() / width as f64,
-            2.0 * amplitude * direction.sin() / height as f64,
-        ];
+        let gradient =
+            [2.0 * amplitude * direction.cos() / width as f64, 2.0 * amplitude * direction.sin() / height as f64];
         // Read noise of about 1 DN, as an industrial camera at base gain has.
         let noise = (s > 0.0).then(|| Normal::new(0.0, 1.2 * s).expect("a positive standard deviation"));
         FrameLight { gain, balance, gradient, centre: [width as f64 / 2.0, height as f64 / 2.0], noise, rng }
@@ -59,8 +57,8 @@ pub struct FrameLight {
 impl FrameLight {
     /// Pixel (u, v)'s colour after this capture's light and noise, rounded to 8 bits.
     pub fn apply(&mut self, rgb: [f64; 3], u: f64, v: f64) -> [u8; 3] {
-        let light = self.gain
-            * (1.0 + self.gradient[0] * (u - self.centre[0]) + self.gradient[1] * (v - self.centre[1]));
+        let light =
+            self.gain * (1.0 + self.gradient[0] * (u - self.centre[0]) + self.gradient[1] * (v - self.centre[1]));
         let mut out = [0u8; 3];
         for c in 0..3 {
             let n = self.noise.map_or(0.0, |noise| noise.sample(&mut self.rng));

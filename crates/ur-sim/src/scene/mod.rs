@@ -85,7 +85,9 @@ pub struct GroundTruth {
 pub enum SceneError {
     #[error("data set {0}: dataset.json has no camera (fx, fy, cx, cy, nominal_height_above_platform_m); the simulated camera needs it")]
     NoCamera(String),
-    #[error("data set {0}: dataset.json has no conventions.reference_point_object_frame_m; the object's height is needed")]
+    #[error(
+        "data set {0}: dataset.json has no conventions.reference_point_object_frame_m; the object's height is needed"
+    )]
     NoReferenceHeight(String),
     #[error("nominal view: the camera at P0 {0:?} does not look down at the platform (optical axis z component {1:.3}, must be below -0.99)")]
     NotLookingDown([f64; 6], f64),
@@ -114,7 +116,8 @@ impl Scene {
     pub fn from_dataset(dataset: &Dataset, geometry: SceneGeometry) -> Result<Self, SceneError> {
         let name = dataset.meta.name.clone();
         let c = dataset.meta.camera.ok_or_else(|| SceneError::NoCamera(name.clone()))?;
-        let reference_height = dataset.meta.reference_height_m.ok_or_else(|| SceneError::NoReferenceHeight(name.clone()))?;
+        let reference_height =
+            dataset.meta.reference_height_m.ok_or_else(|| SceneError::NoReferenceHeight(name.clone()))?;
         let (width, height) = dataset.native_size();
         let camera = Pinhole { fx: c.fx, fy: c.fy, cx: c.cx, cy: c.cy, width, height };
         let nominal_camera = geometry.nominal_tcp.to_isometry() * geometry.camera_in_flange;
