@@ -20,6 +20,7 @@ variants=(
     "uniform-weights:centre_weight=1.0"
     'rgb:features="rgb"'
     "intensity-weight-1:intensity_weight=1.0"
+    "angle-weight-0.25:angle_weight=0.25"
     "no-global-fallback:global_below=null"
     "whole-image-no-network:search_radius_px=2000 global_below=null"
 )

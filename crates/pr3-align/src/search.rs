@@ -43,6 +43,13 @@ pub struct AlignConfig {
     /// rim (linear in between): the outer points tell the angle.
     #[serde(default = "default_centre_weight")]
     pub centre_weight: f64,
+    /// How much a point's weight follows how strongly its appearance changes when
+    /// the object turns (the angular derivative of its features, relative to the
+    /// template's mean): 0 = not at all, 1 = entirely. A near-symmetric object (a
+    /// mug) has most of its pixels on a body that looks the same at every angle,
+    /// where only the handle tells the angle.
+    #[serde(default)]
+    pub angle_weight: f64,
     /// When the best pose in the window scores below this, the whole image is
     /// searched as well and the better result kept: the network then most likely
     /// looked at something else (a distractor, a shadow). `None`: the window only.
@@ -80,6 +87,7 @@ impl Default for AlignConfig {
             intensity_weight: default_intensity_weight(),
             sectors: default_sectors(),
             centre_weight: default_centre_weight(),
+            angle_weight: 0.0,
             global_below: default_global_below(),
             parallax: ParallaxModel::default(),
         }

@@ -130,7 +130,13 @@ impl Template {
         let finest = coarsest.min(1);
         let pyramid = Pyramid::new(image, Some(mask), features, 0, coarsest);
         let build = |with_ring: bool, sectors: usize| {
-            let options = PointOptions { with_ring, intensity_weight, sectors, centre_weight: cfg.centre_weight };
+            let options = PointOptions {
+                with_ring,
+                intensity_weight,
+                sectors,
+                centre_weight: cfg.centre_weight,
+                angle_weight: cfg.angle_weight,
+            };
             (0..=coarsest)
                 .map(|k| {
                     let scale = 0.5f64.powi(k as i32);
@@ -226,10 +232,28 @@ struct PointOptions {
     intensity_weight: f32,
     sectors: usize,
     centre_weight: f64,
+    angle_weight: f64,
+}
+
+/// How much the features at (x, y) change when the object turns about `reference`
+/// by one pixel of arc either way (zero at the reference point itself).
+fn angular_change(plane: &Plane, reference: (f64, f64), (x, y): (usize, usize), intensity_weight: f32) -> f64 {
+    let (dx, dy) = (x as f64 + 0.5 - reference.0, y as f64 + 0.5 - reference.1);
+    let r = dx.hypot(dy);
+    if r < 1.0 {
+        return 0.0;
+    }
+    let at = |angle: f64| {
+        let (c, s) = (angle.cos(), angle.sin());
+        plane.bilinear((reference.0 + c * dx - s * dy) as f32, (reference.1 + s * dx + c * dy) as f32)
+    };
+    let (plus, minus) = (at(1.0 / r), at(-1.0 / r));
+    let channel = [1.0, 1.0, intensity_weight];
+    (0..3).map(|c| f64::from(channel[c] * (plus[c] - minus[c]).abs())).sum()
 }
 
 fn level_points(plane: &Plane, reference: (f64, f64), options: PointOptions) -> Option<TemplateLevel> {
-    let PointOptions { with_ring, intensity_weight, sectors, centre_weight } = options;
+    let PointOptions { with_ring, intensity_weight, sectors, centre_weight, angle_weight } = options;
     let (w, h) = (plane.width, plane.height);
     let coverage = |x: usize, y: usize| plane.data[y * w + x][3];
     let in_ring = |x: usize, y: usize| {
@@ -275,6 +299,14 @@ fn level_points(plane: &Plane, reference: (f64, f64), options: PointOptions) -> 
         .iter()
         .map(|&(x, y, _)| (x as f64 + 0.5 - reference.0).hypot(y as f64 + 0.5 - reference.1))
         .fold(1.0, f64::max);
+    // How strongly each point's appearance turns with the object, relative to the mean.
+    let change: std::collections::HashMap<(usize, usize), f64> = if angle_weight > 0.0 {
+        let all: Vec<_> = kept.iter().map(|&(x, y, _)| ((x, y), angular_change(plane, reference, (x, y), intensity_weight))).collect();
+        let mean = (all.iter().map(|(_, g)| g).sum::<f64>() / all.len() as f64).max(1e-9);
+        all.into_iter().map(|(p, g)| (p, g / mean)).collect()
+    } else {
+        Default::default()
+    };
     // Rotation moves a point by r·dθ: the outer points tell the angle, so they
     // weigh more; the centre still counts for the position.
     let mut points = Vec::with_capacity(kept.len());
@@ -284,7 +316,8 @@ fn level_points(plane: &Plane, reference: (f64, f64), options: PointOptions) -> 
         let start = points.len();
         let weight = |x: usize, y: usize| {
             let r = (x as f64 + 0.5 - reference.0).hypot(y as f64 + 0.5 - reference.1);
-            (centre_weight + (1.0 - centre_weight) * r / radius) as f32
+            let turning = change.get(&(x, y)).map_or(1.0, |g| 1.0 - angle_weight + angle_weight * g);
+            ((centre_weight + (1.0 - centre_weight) * r / radius) * turning) as f32
         };
         let n: f32 = members.iter().map(|&(x, y, _)| weight(x, y)).sum::<f32>().max(1e-6);
         let mut mean = [0.0f32; 3];

@@ -196,3 +196,72 @@ fn parallax_is_learnt_from_unlabeled_views_and_removes_the_angle_bias() {
     // (right for real objects, whose silhouette stands lower than their top).
     assert!(after < 0.6 * before, "angle error {before:.2} deg flat, {after:.2} deg fitted");
 }
+
+/// A mug seen from above: a disc whose colour depends only on the distance from its
+/// centre (it looks the same at every angle), and a small handle tab at +x.
+fn mug(pose: ImagePose) -> (RgbImage, GrayImage) {
+    let (s, c) = pose.theta_deg.to_radians().sin_cos();
+    let mut image = RgbImage::from_pixel(W, H, Rgb([90, 100, 120]));
+    let mut mask = GrayImage::new(W, H);
+    for y in 0..H {
+        for x in 0..W {
+            let (du, dv) = (x as f64 + 0.5 - pose.u, y as f64 + 0.5 - pose.v);
+            // Object frame: +a forward (the handle), +b to the left (screen up at 0°).
+            let (a, b) = (c * du - s * dv, s * du + c * dv);
+            let r = a.hypot(b);
+            let colour = if r < 30.0 {
+                Some([200.0 - 2.0 * r, 60.0 + 3.0 * r, 40.0])
+            } else if (30.0..42.0).contains(&a) && b.abs() < 5.0 {
+                Some([230.0, 220.0, 60.0])
+            } else {
+                None
+            };
+            if let Some(rgb) = colour {
+                image.put_pixel(x, y, Rgb(rgb.map(|v: f64| v as u8)));
+                mask.put_pixel(x, y, image::Luma([255]));
+            }
+        }
+    }
+    (image, mask)
+}
+
+#[test]
+fn angle_weighting_moves_the_weight_from_a_symmetric_body_to_the_handle() {
+    let pose = ImagePose::new(160.0, 120.0, 0.0);
+    let (image, mask) = mug(pose);
+    // The handle's share of the template's total weight (its points and the ring
+    // around it), without and with angle weighting.
+    let share = |angle_weight: f64| {
+        let cfg = AlignConfig { angle_weight, centre_weight: 1.0, sectors: 1, ..AlignConfig::default() };
+        let template = Template::new(&image, &mask, pose, 1, &cfg).unwrap();
+        let level = template.level(template.finest);
+        let scale = 0.5f64.powi(template.finest as i32);
+        let (mut handle, mut all) = (0.0, 0.0);
+        for p in &level.points {
+            let (a, b) = (f64::from(p.dx) / scale, f64::from(p.dy) / scale);
+            all += f64::from(p.weight);
+            if a > 31.0 && b.abs() < 8.0 {
+                handle += f64::from(p.weight);
+            }
+        }
+        handle / all
+    };
+    let (plain, weighted) = (share(0.0), share(1.0));
+    assert!(plain < 0.1, "by area the handle has {plain:.3} of the weight");
+    // The body's colour changes only along its radius: turning it changes nothing
+    // but its outline, while the handle's edges all move.
+    assert!(weighted > 3.0 * plain, "angle weighting gives the handle {weighted:.3} (by area {plain:.3})");
+}
+
+#[test]
+fn the_default_angle_weighting_still_recovers_the_pose() {
+    let cfg = AlignConfig { angle_weight: 0.25, ..AlignConfig::default() };
+    let truth = ImagePose::new(180.0, 130.0, 131.0);
+    let (annotated_image, annotated_mask) = mug(ImagePose::new(160.0, 120.0, 0.0));
+    let template = Template::new(&annotated_image, &annotated_mask, ImagePose::new(160.0, 120.0, 0.0), 1, &cfg).unwrap();
+    let (image, _) = mug(truth);
+    let found = align(&template, &image, &ImagePose::new(170.0, 125.0, 0.0), &cfg);
+    let pos = (found.pose.u - truth.u).hypot(found.pose.v - truth.v);
+    let ang = angle_error_deg(found.pose.theta_deg, truth.theta_deg, 1);
+    assert!(pos < 0.5 && ang < 1.0, "found {:?}, truth {truth:?} ({pos:.2} px, {ang:.2} deg)", found.pose);
+}

@@ -38,6 +38,12 @@ pub struct TrainArgs {
     /// Ablation: the network's pose alone, no template alignment at inference.
     #[arg(long)]
     no_align: bool,
+    /// Template alignment: how much a point's weight follows how strongly it
+    /// changes when the object turns (0-1; default 0). Helps objects that look
+    /// nearly the same at every angle but a small part (a mug's handle): 0.25 on the
+    /// mug; hurts the duck (bench/RESULTS.md).
+    #[arg(long, value_name = "W")]
+    angle_weight: Option<f64>,
     /// Override the preset's pose head.
     #[arg(long, value_enum)]
     head: Option<HeadArg>,
@@ -93,6 +99,15 @@ pub fn train(args: TrainArgs) -> Result<()> {
     }
     if let Some(s) = args.synthesis {
         cfg.synthesis.augment = synthesis_for(s, &cfg).augment;
+    }
+    if let Some(w) = args.angle_weight {
+        if !(0.0..=1.0).contains(&w) {
+            bail!("--angle-weight {w}: must be between 0 and 1");
+        }
+        let Some(align) = cfg.align.as_mut() else {
+            bail!("--angle-weight sets the template alignment, which this configuration does not use (--no-align or the paper preset)");
+        };
+        align.angle_weight = w;
     }
     cfg.epochs = args.epochs.unwrap_or(cfg.epochs);
     cfg.finetune_epochs = args.finetune_epochs.unwrap_or(cfg.finetune_epochs);

@@ -4,16 +4,15 @@
 
 use crate::scene::Scene;
 use crate::state::SharedState;
+use crate::TcpServer;
 use pr3_proto::v1::camera_service_server::{CameraService, CameraServiceServer};
 use pr3_proto::v1::{
     CameraInfo, CameraIntrinsics, CaptureRequest, CaptureResponse, GetCameraInfoRequest, Image, ImageEncoding, Pose,
 };
 use std::io::Cursor;
-use std::net::SocketAddr;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use tokio::net::TcpListener;
-use tokio::task::JoinHandle;
 use tonic::{Request, Response, Status};
 use ur_kinematics::TcpPose;
 
@@ -23,26 +22,9 @@ pub type SharedScene = Arc<Mutex<Scene>>;
 /// JPEG quality when a request leaves it at 0: the data sets' own.
 pub const DEFAULT_JPEG_QUALITY: u8 = 92;
 
-/// A running camera server; it stops when dropped.
-pub struct CameraServer {
-    addr: SocketAddr,
-    task: JoinHandle<()>,
-}
-
-impl Drop for CameraServer {
-    fn drop(&mut self) {
-        self.task.abort();
-    }
-}
-
-impl CameraServer {
-    pub fn local_addr(&self) -> SocketAddr {
-        self.addr
-    }
-}
-
-/// Serves the camera of `scene` on `address`, seeing from the TCP pose in `state`.
-pub async fn start(address: &str, scene: SharedScene, state: SharedState) -> std::io::Result<CameraServer> {
+/// Serves the camera of `scene` on `address`, seeing from the TCP pose in `state`;
+/// it stops when the returned server is dropped.
+pub async fn start(address: &str, scene: SharedScene, state: SharedState) -> std::io::Result<TcpServer> {
     let listener = TcpListener::bind(address).await?;
     let addr = listener.local_addr()?;
     // Both reflection versions: grpcurl asks v1 first, many clients (grpcio's
@@ -66,7 +48,7 @@ pub async fn start(address: &str, scene: SharedScene, state: SharedState) -> std
             eprintln!("ur-sim: camera server on {addr} stopped: {e}");
         }
     });
-    Ok(CameraServer { addr, task })
+    Ok(TcpServer::from_task(addr, task))
 }
 
 struct SimulatedCamera {

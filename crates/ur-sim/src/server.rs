@@ -1,4 +1,5 @@
-//! A TCP listener that hands every connection to its own task.
+//! A TCP listener that hands every connection to its own task (or a gRPC server
+//! on one, [`TcpServer::from_task`]).
 
 use std::future::Future;
 use std::net::SocketAddr;
@@ -36,6 +37,11 @@ impl TcpServer {
             }
         });
         Ok(Self { local_addr, task })
+    }
+
+    /// A server whose listening task runs already, bound to `local_addr`.
+    pub(crate) fn from_task(local_addr: SocketAddr, task: JoinHandle<()>) -> Self {
+        Self { local_addr, task }
     }
 
     pub fn local_addr(&self) -> SocketAddr {

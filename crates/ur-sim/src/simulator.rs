@@ -1,7 +1,7 @@
 //! The simulator as one unit: the controller state, its clock and its servers, and
 //! optionally a scene with its camera server.
 
-use crate::camera_server::{self, CameraServer, SharedScene};
+use crate::camera_server::{self, SharedScene};
 use crate::scene::Scene;
 use crate::state::{ControllerState, SharedState};
 use crate::{clock, dashboard_server, rtde_server, script_server, TcpServer};
@@ -45,7 +45,7 @@ pub struct Simulator {
     pub script: Vec<TcpServer>,
     /// The scene the camera sees (tests move its object), when started with one.
     pub scene: Option<SharedScene>,
-    pub camera: Option<CameraServer>,
+    pub camera: Option<TcpServer>,
     clock: JoinHandle<()>,
 }
 
@@ -119,7 +119,7 @@ impl Simulator {
 
     /// The camera server's address, when there is a scene.
     pub fn camera_addr(&self) -> Option<SocketAddr> {
-        self.camera.as_ref().map(CameraServer::local_addr)
+        self.camera.as_ref().map(TcpServer::local_addr)
     }
 
     /// The first script port's address (the primary interface on standard ports).
