@@ -10,6 +10,7 @@
 //! Per-channel ZNCC makes the score indifferent to gain and offset of each colour
 //! channel, which is what light and colour-temperature changes mostly are.
 
+mod ambiguity;
 mod error;
 mod parallax;
 mod pyramid;
@@ -17,6 +18,7 @@ mod score;
 mod search;
 mod template;
 
+pub use ambiguity::{angle_weight_for, rotation_ambiguity, RotationAmbiguity};
 pub use error::AlignError;
 pub use parallax::{fit_parallax, ParallaxFit};
 pub use pyramid::{Features, Plane, Pyramid};

@@ -265,3 +265,22 @@ fn the_default_angle_weighting_still_recovers_the_pose() {
     let ang = angle_error_deg(found.pose.theta_deg, truth.theta_deg, 1);
     assert!(pos < 0.5 && ang < 1.0, "found {:?}, truth {truth:?} ({pos:.2} px, {ang:.2} deg)", found.pose);
 }
+
+#[test]
+fn a_near_symmetric_view_is_ambiguous_under_rotation_and_gets_angle_weight() {
+    use pr3_align::{angle_weight_for, rotation_ambiguity};
+    let cfg = AlignConfig::default();
+    let pose = ImagePose::new(160.0, 120.0, 30.0);
+    let (image, mask) = mug(pose);
+    let mug = rotation_ambiguity(&Template::new(&image, &mask, pose, 1, &cfg).unwrap(), &image, &cfg);
+    let (image, mask) = render(pose, 1.0, 0.0, [0.35, 0.4, 0.5]);
+    let asymmetric = rotation_ambiguity(&Template::new(&image, &mask, pose, 1, &cfg).unwrap(), &image, &cfg);
+    assert!(mug.angle_off_deg >= 44.0 && asymmetric.angle_off_deg >= 44.0, "{mug:?} {asymmetric:?}");
+    assert!(mug.score > 0.9, "the disc matches itself at any angle: {mug:?}");
+    // The ellipse body matches itself head to tail (about 0.7); the head and tip do not.
+    assert!(asymmetric.score < mug.score - 0.15, "{asymmetric:?} against {mug:?}");
+    assert!(angle_weight_for(&mug) > 0.2 && angle_weight_for(&asymmetric) < angle_weight_for(&mug));
+    let at = |score| angle_weight_for(&pr3_align::RotationAmbiguity { score, angle_off_deg: 90.0 });
+    assert_eq!((at(0.41), at(0.5), at(0.95)), (0.0, 0.0, 0.25));
+    assert!((at(0.7) - 0.125).abs() < 1e-12);
+}

@@ -39,9 +39,8 @@ pub struct TrainArgs {
     #[arg(long)]
     no_align: bool,
     /// Template alignment: how much a point's weight follows how strongly it
-    /// changes when the object turns (0-1; default 0). Helps objects that look
-    /// nearly the same at every angle but a small part (a mug's handle): 0.25 on the
-    /// mug; hurts the duck (bench/RESULTS.md).
+    /// changes when the object turns (0-1). Default (quick): set from how nearly the
+    /// annotated view matches itself turned (0 for the duck, 0.25 for the mug).
     #[arg(long, value_name = "W")]
     angle_weight: Option<f64>,
     /// Override the preset's pose head.
@@ -108,6 +107,7 @@ pub fn train(args: TrainArgs) -> Result<()> {
             bail!("--angle-weight sets the template alignment, which this configuration does not use (--no-align or the paper preset)");
         };
         align.angle_weight = w;
+        cfg.auto_angle_weight = false;
     }
     cfg.epochs = args.epochs.unwrap_or(cfg.epochs);
     cfg.finetune_epochs = args.finetune_epochs.unwrap_or(cfg.finetune_epochs);

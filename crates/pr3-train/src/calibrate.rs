@@ -2,7 +2,7 @@
 //! gradient of the object (see `pr3_align::fit_parallax`).
 
 use crate::TrainError;
-use pr3_align::{fit_parallax, AlignConfig, ParallaxFit, Template};
+use pr3_align::{angle_weight_for, fit_parallax, rotation_ambiguity, AlignConfig, ParallaxFit, ParallaxModel, Template};
 use pr3_synth::dataset::read_image;
 use pr3_synth::Dataset;
 use std::io::IsTerminal;
@@ -13,6 +13,20 @@ use std::time::Instant;
 pub fn template_for(dataset: &Dataset, cfg: &AlignConfig) -> Result<Template, TrainError> {
     Template::new(&dataset.image.to_rgb8(), &dataset.mask, dataset.annotated_pose(), dataset.meta.symmetry_order, cfg)
         .map_err(|what| TrainError::Invalid(format!("{}: {what}", dataset.root.join("annotated/mask.png").display())))
+}
+
+/// `cfg` with its angle weight set from how nearly the annotated view matches itself
+/// turned (`pr3_align::angle_weight_for`); prints what it found.
+pub fn auto_angle_weight(dataset: &Dataset, cfg: &AlignConfig) -> Result<AlignConfig, TrainError> {
+    let plain = AlignConfig { angle_weight: 0.0, parallax: ParallaxModel::default(), ..*cfg };
+    let template = template_for(dataset, &plain)?;
+    let ambiguity = rotation_ambiguity(&template, &dataset.image.to_rgb8(), &plain);
+    let angle_weight = angle_weight_for(&ambiguity);
+    eprintln!(
+        "alignment: the annotated view matches itself turned {:.0}° with ZNCC {:.3}: angle weight {angle_weight:.3}",
+        ambiguity.angle_off_deg, ambiguity.score
+    );
+    Ok(AlignConfig { angle_weight, ..*cfg })
 }
 
 /// Fits the parallax on up to `max_images` unlabeled images, spread over the set,

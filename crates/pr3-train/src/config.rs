@@ -66,6 +66,10 @@ pub struct TrainConfig {
     pub align: Option<AlignConfig>,
     /// Unlabeled images the alignment's parallax is fitted on (0: none, flat).
     pub parallax_images: usize,
+    /// Set the alignment's angle weight from the annotated view's rotational
+    /// ambiguity (`pr3_align::angle_weight_for`) rather than keep `align`'s.
+    #[serde(default)]
+    pub auto_angle_weight: bool,
     pub seed: u64,
     /// Synthesis worker threads.
     pub workers: usize,
@@ -154,6 +158,7 @@ impl TrainConfig {
             heatmap_loss_scale: 1000.0,
             align: Some(AlignConfig::default()),
             parallax_images: 40,
+            auto_angle_weight: true,
             seed,
             workers: 1,
         }
@@ -191,6 +196,7 @@ impl TrainConfig {
             // The paper has no alignment step.
             align: None,
             parallax_images: 0,
+            auto_angle_weight: false,
             seed,
             workers: 2,
         }

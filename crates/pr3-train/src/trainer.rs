@@ -2,7 +2,7 @@
 //! the atomic write of the model folder.
 
 use crate::batch::Batch;
-use crate::calibrate::{calibrate_parallax, template_for};
+use crate::calibrate::{auto_angle_weight, calibrate_parallax, template_for};
 use crate::config::TrainConfig;
 use crate::finetune::{finetune, load_unlabeled};
 use crate::progress::EpochProgress;
@@ -112,7 +112,11 @@ pub fn train(dataset: &Dataset, cfg: &TrainConfig, device: Device, out: &Path) -
     let synth = Arc::new(Synthesizer::new(dataset, cfg.synthesis.clone(), cfg.seed));
     let net_cfg = net_config_for(cfg, &synth, dataset.meta.symmetry_order)?;
     // Built before training so that a view that cannot be aligned fails at once.
-    let template = cfg.align.as_ref().map(|a| template_for(dataset, a)).transpose()?;
+    let align_cfg = match &cfg.align {
+        Some(a) if cfg.auto_angle_weight => Some(auto_angle_weight(dataset, a)?),
+        other => *other,
+    };
+    let template = align_cfg.as_ref().map(|a| template_for(dataset, a)).transpose()?;
     // Fail on unreadable unlabeled images now, not after the supervised stage.
     let unlabeled = if cfg.ssf && cfg.finetune_epochs > 0 { load_unlabeled(dataset, &net_cfg)? } else { vec![] };
     if cfg.ssf && cfg.finetune_epochs > 0 && unlabeled.is_empty() {
@@ -175,7 +179,7 @@ pub fn train(dataset: &Dataset, cfg: &TrainConfig, device: Device, out: &Path) -
         "validation ({} synthetic samples): APE {:.2} px, AAE {:.2} deg, SR {:.1} %",
         validation.n, validation.ape, validation.aae, validation.sr
     );
-    let (align, parallax) = match (&cfg.align, &template) {
+    let (align, parallax) = match (&align_cfg, &template) {
         (Some(a), Some(t)) => {
             let (a, fit) = calibrate_parallax(dataset, t, a, cfg.parallax_images)?;
             (Some(a), fit)
