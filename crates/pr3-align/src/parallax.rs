@@ -30,7 +30,10 @@ pub struct ParallaxFit {
     /// Images used (first alignment score ≥ 0.5) of those given.
     pub used: usize,
     pub given: usize,
-    /// Mean ZNCC of the used images with a flat template and with the fitted model.
+    /// Mean ZNCC of the object's own pixels (the interior template the fit
+    /// maximises: no outline ring, one sector) over the used images, with a flat
+    /// template and with the fitted model. The full template's score can fall
+    /// while this rises: its ring of platform pixels stays flat.
     pub score_flat: f64,
     pub score_fitted: f64,
 }
@@ -69,12 +72,12 @@ pub fn fit_parallax(
         let model = ParallaxModel::default();
         return ParallaxFit { model, used: 0, given: images.len(), score_flat: 0.0, score_fitted: 0.0 };
     }
-    let score_flat = mean_score(&flat);
     // γ from the object's own points: the ring's pixels are platform, which only
     // follows the outline; with them the fit comes out at a fraction of the
     // object's real gradient (measured on the duck: 0.9e-4 against 2.5e-4 per px).
     let interior = flat.interior_only();
     let grid_step = GRID_HEIGHT_STEP / flat.extent;
+    let score_flat = mean_score(&interior);
     let steps: Vec<f64> = (-GRID..=GRID).map(|i| f64::from(i) * grid_step).collect();
     let mut samples = Vec::with_capacity(steps.len() * steps.len());
     for &gy in &steps {
@@ -89,7 +92,7 @@ pub fn fit_parallax(
     let best_sample = samples.iter().max_by(|a, b| a.1.total_cmp(&b.1)).expect("grid is not empty").0;
     let gamma = quadratic_peak(&samples).filter(|g| g.iter().all(|x| x.abs() <= limit)).unwrap_or(best_sample);
     let model = ParallaxModel { gamma };
-    let score_fitted = mean_score(&flat.with_parallax(model));
+    let score_fitted = mean_score(&interior.with_parallax(model));
     ParallaxFit { model, used: starts.len(), given: images.len(), score_flat, score_fitted }
 }
 

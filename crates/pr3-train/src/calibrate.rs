@@ -52,7 +52,7 @@ pub fn calibrate_parallax(
         }
     });
     eprintln!(
-        "parallax: gamma ({:.2e}, {:.2e}) per px from {}/{} images, mean ZNCC {:.4} -> {:.4}, {:.0} s",
+        "parallax: gamma ({:.2e}, {:.2e}) per px from {}/{} images, mean ZNCC of the object's pixels {:.4} -> {:.4}, {:.0} s",
         fit.model.gamma[0],
         fit.model.gamma[1],
         fit.used,
