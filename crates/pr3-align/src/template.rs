@@ -301,7 +301,10 @@ fn level_points(plane: &Plane, reference: (f64, f64), options: PointOptions) -> 
         .fold(1.0, f64::max);
     // How strongly each point's appearance turns with the object, relative to the mean.
     let change: std::collections::HashMap<(usize, usize), f64> = if angle_weight > 0.0 {
-        let all: Vec<_> = kept.iter().map(|&(x, y, _)| ((x, y), angular_change(plane, reference, (x, y), intensity_weight))).collect();
+        let all: Vec<_> = kept
+            .iter()
+            .map(|&(x, y, _)| ((x, y), angular_change(plane, reference, (x, y), intensity_weight)))
+            .collect();
         let mean = (all.iter().map(|(_, g)| g).sum::<f64>() / all.len() as f64).max(1e-9);
         all.into_iter().map(|(p, g)| (p, g / mean)).collect()
     } else {

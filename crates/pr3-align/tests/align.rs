@@ -258,7 +258,8 @@ fn the_default_angle_weighting_still_recovers_the_pose() {
     let cfg = AlignConfig { angle_weight: 0.25, ..AlignConfig::default() };
     let truth = ImagePose::new(180.0, 130.0, 131.0);
     let (annotated_image, annotated_mask) = mug(ImagePose::new(160.0, 120.0, 0.0));
-    let template = Template::new(&annotated_image, &annotated_mask, ImagePose::new(160.0, 120.0, 0.0), 1, &cfg).unwrap();
+    let template =
+        Template::new(&annotated_image, &annotated_mask, ImagePose::new(160.0, 120.0, 0.0), 1, &cfg).unwrap();
     let (image, _) = mug(truth);
     let found = align(&template, &image, &ImagePose::new(170.0, 125.0, 0.0), &cfg);
     let pos = (found.pose.u - truth.u).hypot(found.pose.v - truth.v);

@@ -2,7 +2,9 @@
 //! gradient of the object (see `pr3_align::fit_parallax`).
 
 use crate::TrainError;
-use pr3_align::{angle_weight_for, fit_parallax, rotation_ambiguity, AlignConfig, ParallaxFit, ParallaxModel, Template};
+use pr3_align::{
+    angle_weight_for, fit_parallax, rotation_ambiguity, AlignConfig, ParallaxFit, ParallaxModel, Template,
+};
 use pr3_synth::dataset::read_image;
 use pr3_synth::Dataset;
 use std::io::IsTerminal;

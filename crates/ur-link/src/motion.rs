@@ -227,14 +227,16 @@ impl MotionClient {
     /// A move ends early by dropping its future (a `tokio::select!` against a stop
     /// signal, say) and then calling `stop` at once: a dropped move no longer kicks
     /// the control program's watchdog, which otherwise halts the program with a hard
-    /// stop after 0.1 s. With the program not running or the arm not powered, nothing
-    /// moves under this client's control, and `stop` returns the pose at once.
+    /// stop after 0.1 s. With the program not running, the arm not powered or held by
+    /// a safety stop, nothing moves under this client's control, and `stop` returns
+    /// the pose at once.
     pub async fn stop(&mut self, deceleration: f64, timeout: Duration) -> Result<TcpPose, MotionError> {
         if !(deceleration.is_finite() && deceleration > 0.0) {
             return Err(MotionError::BadDeceleration(deceleration));
         }
         self.next().await?;
-        if self.robot_mode() != RobotMode::Running || self.runtime_state() != RuntimeState::Playing {
+        let held = !self.safety_mode().allows_motion();
+        if held || self.robot_mode() != RobotMode::Running || self.runtime_state() != RuntimeState::Playing {
             return Ok(self.tcp_pose());
         }
         self.run(reg::CMD_STOP, self.tcp_pose().0, 0.0, deceleration, timeout).await?;

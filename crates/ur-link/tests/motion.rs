@@ -197,12 +197,16 @@ async fn a_cancelled_move_and_stop_brake_the_arm_on_its_path() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn stop_when_nothing_moves_returns_the_pose() {
-    let (_sim, mut client) = ready().await;
+    let (sim, mut client) = ready().await;
     let here = client.tcp_pose();
     assert_eq!(client.stop(2.0, T).await.unwrap(), here);
     assert!(matches!(client.stop(0.0, T).await, Err(MotionError::BadDeceleration(d)) if d == 0.0));
     // The program still takes moves afterwards.
     client.move_l(offset(here, 0.0, 0.0, 0.01), 0.1, 1.0, Tolerance::default(), T).await.unwrap();
+    // A protective stop already holds the arm: stopping it is no error.
+    sim.state.lock().unwrap().protective_stop();
+    tokio::time::sleep(Duration::from_millis(50)).await;
+    assert_eq!(client.stop(2.0, T).await.unwrap(), client.tcp_pose());
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
