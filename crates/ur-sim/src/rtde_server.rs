@@ -88,7 +88,7 @@ async fn serve(mut stream: TcpStream, id: u64, state: SharedState, mut cycles: w
                     break;
                 }
                 let cycle = *cycles.borrow_and_update();
-                if cycle % decimation == 0 {
+                if cycle.is_multiple_of(decimation) {
                     if let Some(data) = session.data() {
                         if write(&mut stream, &data).await.is_err() {
                             break;
