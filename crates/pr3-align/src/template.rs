@@ -299,48 +299,49 @@ fn level_points(plane: &Plane, reference: (f64, f64), options: PointOptions) -> 
         .iter()
         .map(|&(x, y, _)| (x as f64 + 0.5 - reference.0).hypot(y as f64 + 0.5 - reference.1))
         .fold(1.0, f64::max);
-    // How strongly each point's appearance turns with the object, relative to the mean.
-    let change: std::collections::HashMap<(usize, usize), f64> = if angle_weight > 0.0 {
-        let all: Vec<_> = kept
-            .iter()
-            .map(|&(x, y, _)| ((x, y), angular_change(plane, reference, (x, y), intensity_weight)))
-            .collect();
-        let mean = (all.iter().map(|(_, g)| g).sum::<f64>() / all.len() as f64).max(1e-9);
-        all.into_iter().map(|(p, g)| (p, g / mean)).collect()
-    } else {
-        Default::default()
-    };
     // Rotation moves a point by r·dθ: the outer points tell the angle, so they
-    // weigh more; the centre still counts for the position.
+    // weigh more; the centre still counts for the position. With an angle weight, a
+    // point also weighs by how strongly its appearance turns with the object,
+    // relative to the template's mean.
+    let turning: Vec<f64> = if angle_weight > 0.0 {
+        let change: Vec<f64> =
+            kept.iter().map(|&(x, y, _)| angular_change(plane, reference, (x, y), intensity_weight)).collect();
+        let mean = (change.iter().sum::<f64>() / change.len() as f64).max(1e-9);
+        change.iter().map(|g| 1.0 - angle_weight + angle_weight * (g / mean)).collect()
+    } else {
+        vec![1.0; kept.len()]
+    };
+    let weighted: Vec<(usize, usize, bool, f32)> = kept
+        .iter()
+        .zip(&turning)
+        .map(|(&(x, y, ring), turn)| {
+            let r = (x as f64 + 0.5 - reference.0).hypot(y as f64 + 0.5 - reference.1);
+            (x, y, ring, ((centre_weight + (1.0 - centre_weight) * r / radius) * turn) as f32)
+        })
+        .collect();
     let mut points = Vec::with_capacity(kept.len());
     let mut slices = Vec::with_capacity(count);
     for s in 0..count {
-        let members: Vec<_> = kept.iter().filter(|&&(x, y, _)| sector_of(x, y) == s).copied().collect();
+        let members: Vec<_> = weighted.iter().filter(|&&(x, y, _, _)| sector_of(x, y) == s).copied().collect();
         let start = points.len();
-        let weight = |x: usize, y: usize| {
-            let r = (x as f64 + 0.5 - reference.0).hypot(y as f64 + 0.5 - reference.1);
-            let turning = change.get(&(x, y)).map_or(1.0, |g| 1.0 - angle_weight + angle_weight * g);
-            ((centre_weight + (1.0 - centre_weight) * r / radius) * turning) as f32
-        };
-        let n: f32 = members.iter().map(|&(x, y, _)| weight(x, y)).sum::<f32>().max(1e-6);
+        let n: f32 = members.iter().map(|&(_, _, _, wt)| wt).sum::<f32>().max(1e-6);
         let mut mean = [0.0f32; 3];
-        for &(x, y, _) in &members {
+        for &(x, y, _, wt) in &members {
             for (c, m) in mean.iter_mut().enumerate() {
-                *m += weight(x, y) * plane.data[y * w + x][c] / n;
+                *m += wt * plane.data[y * w + x][c] / n;
             }
         }
         let mut norm = [0.0f32; 3];
-        for &(x, y, _) in &members {
+        for &(x, y, _, wt) in &members {
             for c in 0..3 {
-                norm[c] += weight(x, y) * (plane.data[y * w + x][c] - mean[c]).powi(2);
+                norm[c] += wt * (plane.data[y * w + x][c] - mean[c]).powi(2);
             }
         }
         // A channel whose standard deviation is under 1/500 of full scale is flat.
         let mut channel_weights = norm.map(|s| if (s / n).sqrt() > 2e-3 { 1.0 } else { 0.0 });
         channel_weights[2] *= intensity_weight;
-        for &(x, y, ring) in &members {
+        for &(x, y, ring, wt) in &members {
             let p = plane.data[y * w + x];
-            let wt = weight(x, y);
             let value =
                 std::array::from_fn(|c| if norm[c] > 0.0 { wt * (p[c] - mean[c]) / norm[c].sqrt() } else { 0.0 });
             points.push(TemplatePoint {
