@@ -126,24 +126,26 @@ impl Scene {
             return Err(SceneError::NotLookingDown(geometry.nominal_tcp.0, axis_z));
         }
         let platform_z = nominal_camera.translation.vector.z - c.height_m;
-        let mut scene = Self {
+        let label = &dataset.label;
+        let annotated = pose_seen_by(
+            &nominal_camera,
+            &camera,
+            platform_z + reference_height,
+            &ImagePose::new(label.u, label.v, label.theta_deg),
+        )
+        .expect("the annotated pose lies in the nominal view (the data set checks it is inside the image)");
+        Ok(Self {
             name,
             camera,
             geometry,
             nominal_camera,
             platform_z,
             reference_height,
-            annotated: ObjectPose { x: 0.0, y: 0.0, alpha: 0.0 },
+            annotated,
             textures: textures::Textures::new(&dataset.image.to_rgb8(), &dataset.mask, &dataset.background.to_rgb8()),
-            object: ObjectPose { x: 0.0, y: 0.0, alpha: 0.0 },
+            object: annotated,
             lighting: Lighting::default(),
-        };
-        let label = &dataset.label;
-        scene.annotated = scene
-            .object_pose_seen_at_p0(&ImagePose::new(label.u, label.v, label.theta_deg))
-            .expect("the annotated pose lies in the nominal view (the data set checks it is inside the image)");
-        scene.object = scene.annotated;
-        Ok(scene)
+        })
     }
 
     pub fn name(&self) -> &str {
@@ -176,14 +178,7 @@ impl Scene {
     /// The world pose of an object that the camera at P0 sees at image pose `seen`;
     /// `None` when that pixel's ray does not meet the object's plane.
     pub fn object_pose_seen_at_p0(&self, seen: &ImagePose) -> Option<ObjectPose> {
-        let z = self.platform_z + self.reference_height;
-        let at = |u: f64, v: f64| ray_to_plane(&self.nominal_camera, &self.camera, u, v, z);
-        let centre = at(seen.u, seen.v)?;
-        // One pixel along the image direction θ (counter-clockwise on screen).
-        let theta = seen.theta_deg.to_radians();
-        let ahead = at(seen.u + theta.cos(), seen.v - theta.sin())?;
-        let forward = ahead - centre;
-        Some(ObjectPose { x: centre.x, y: centre.y, alpha: forward.y.atan2(forward.x) })
+        pose_seen_by(&self.nominal_camera, &self.camera, self.platform_z + self.reference_height, seen)
     }
 
     /// The truth of the view from TCP pose `tcp`.
@@ -208,6 +203,17 @@ impl Scene {
     pub fn render(&self, tcp: &TcpPose, frame: u64) -> RgbImage {
         render::render(self, &self.camera_pose(tcp), frame)
     }
+}
+
+/// The pose on the plane at height `z` of an object that a camera at world pose
+/// `pose` sees at image pose `seen`.
+fn pose_seen_by(pose: &Isometry3<f64>, camera: &Pinhole, z: f64, seen: &ImagePose) -> Option<ObjectPose> {
+    let at = |u: f64, v: f64| ray_to_plane(pose, camera, u, v, z);
+    let centre = at(seen.u, seen.v)?;
+    // One pixel along the image direction θ (counter-clockwise on screen).
+    let theta = seen.theta_deg.to_radians();
+    let forward = at(seen.u + theta.cos(), seen.v - theta.sin())? - centre;
+    Some(ObjectPose { x: centre.x, y: centre.y, alpha: forward.y.atan2(forward.x) })
 }
 
 /// Where the ray through pixel (u, v) of a camera at world pose `pose` meets the
