@@ -28,10 +28,13 @@ fn summary(name: &str, mut times: Vec<Duration>, bytes: usize) {
 }
 
 #[tokio::main]
-async fn main() -> Result<(), Box<dyn std::error::Error>> {
+async fn main() -> anyhow::Result<()> {
     let mut args = std::env::args().skip(1);
-    let dataset = args.next().ok_or("usage: camera_bench DATASET_DIR [CAPTURES]")?;
-    let n: usize = args.next().map(|s| s.parse()).transpose()?.unwrap_or(50);
+    let dataset = args.next().ok_or_else(|| anyhow::anyhow!("usage: camera_bench DATASET_DIR [CAPTURES]"))?;
+    let n: usize = match args.next() {
+        Some(text) => text.parse().map_err(|e| anyhow::anyhow!("CAPTURES {text:?}: {e}"))?,
+        None => 50,
+    };
     let dataset = pr3_synth::Dataset::load(dataset.as_ref())?;
     let mut scene = Scene::from_dataset(&dataset, SceneGeometry::default())?;
     let tcp = scene.geometry().nominal_tcp;

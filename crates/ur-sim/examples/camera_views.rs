@@ -8,10 +8,10 @@ use std::path::PathBuf;
 use ur_kinematics::TcpPose;
 use ur_sim::scene::{ObjectPose, Scene, SceneGeometry};
 
-fn main() -> Result<(), Box<dyn std::error::Error>> {
+fn main() -> anyhow::Result<()> {
     let mut args = std::env::args().skip(1);
     let (Some(dataset), Some(out)) = (args.next(), args.next()) else {
-        return Err("usage: camera_views DATASET_DIR OUT_DIR".into());
+        anyhow::bail!("usage: camera_views DATASET_DIR OUT_DIR");
     };
     let out = PathBuf::from(out);
     std::fs::create_dir_all(&out)?;

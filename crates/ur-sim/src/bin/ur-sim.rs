@@ -32,7 +32,7 @@ struct Args {
     #[arg(long, default_value_t = 50051)]
     camera_port: u16,
     /// Capture-to-capture light and noise variation: 0 = none, 1 = mild.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     light_variation: f64,
     /// Where the object lies, in the robot base frame: X,Y (m) of its reference
     /// point and its angle about the base z axis (degrees). Default: where it lay
