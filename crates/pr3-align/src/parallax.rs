@@ -36,6 +36,9 @@ pub struct ParallaxFit {
     /// while this rises: its ring of platform pixels stays flat.
     pub score_flat: f64,
     pub score_fitted: f64,
+    /// The used images' indices and their poses aligned with the fitted model.
+    #[serde(skip)]
+    pub aligned: Vec<(usize, ImagePose)>,
 }
 
 /// Fits γ for `template` (whose own γ is ignored) on `images`; `progress` is called
@@ -53,7 +56,7 @@ pub fn fit_parallax(
     for (i, image) in images.iter().enumerate() {
         let found = align(&flat, image, &centre, &whole);
         if found.score >= MIN_SCORE {
-            starts.push((image, found.pose));
+            starts.push((i, image, found.pose));
         }
         progress(i + 1, images.len());
     }
@@ -65,12 +68,19 @@ pub fn fit_parallax(
         ..*cfg
     };
     let mean_score = |t: &Template| {
-        let total: f64 = starts.iter().map(|(image, pose)| align(t, image, pose, &local).score).sum();
+        let total: f64 = starts.iter().map(|(_, image, pose)| align(t, image, pose, &local).score).sum();
         total / starts.len().max(1) as f64
     };
     if starts.is_empty() {
         let model = ParallaxModel::default();
-        return ParallaxFit { model, used: 0, given: images.len(), score_flat: 0.0, score_fitted: 0.0 };
+        return ParallaxFit {
+            model,
+            used: 0,
+            given: images.len(),
+            score_flat: 0.0,
+            score_fitted: 0.0,
+            aligned: Vec::new(),
+        };
     }
     // γ from the object's own points: the ring's pixels are platform, which only
     // follows the outline; with them the fit comes out at a fraction of the
@@ -82,7 +92,7 @@ pub fn fit_parallax(
     let mut samples = Vec::with_capacity(steps.len() * steps.len());
     for &gy in &steps {
         for &gx in &steps {
-            let model = ParallaxModel { gamma: [gx, gy] };
+            let model = ParallaxModel { gamma: [gx, gy], offset: 0.0 };
             samples.push(([gx, gy], mean_score(&interior.clone().with_parallax(model))));
         }
     }
@@ -91,9 +101,11 @@ pub fn fit_parallax(
     let limit = f64::from(GRID) * grid_step;
     let best_sample = samples.iter().max_by(|a, b| a.1.total_cmp(&b.1)).expect("grid is not empty").0;
     let gamma = quadratic_peak(&samples).filter(|g| g.iter().all(|x| x.abs() <= limit)).unwrap_or(best_sample);
-    let model = ParallaxModel { gamma };
+    let model = ParallaxModel { gamma, offset: 0.0 };
     let score_fitted = mean_score(&interior.with_parallax(model));
-    ParallaxFit { model, used: starts.len(), given: images.len(), score_flat, score_fitted }
+    let fitted = flat.with_parallax(model);
+    let aligned = starts.iter().map(|&(i, image, pose)| (i, align(&fitted, image, &pose, &local).pose)).collect();
+    ParallaxFit { model, used: starts.len(), given: images.len(), score_flat, score_fitted, aligned }
 }
 
 /// The maximum of the least-squares quadratic a + b·x + c·y + d·x² + e·xy + f·y²

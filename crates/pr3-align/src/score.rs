@@ -49,25 +49,28 @@ impl Sums {
 }
 
 /// Parallax of a 3-D object seen off the optical axis: a point at height z above the
-/// reference point's height appears displaced by (p − c)·z/H, away from the
-/// principal point c, with H the camera height. The template models z/H as linear
-/// in the point's offset, h = γ·o: one 2-vector γ per object, in the template's
-/// frame (so it turns with the object).
+/// reference point's height appears displaced by (p − c)·z/(H − z_p), away from the
+/// principal point c, with H the camera height and z_p the point's height above the
+/// platform. The template models that fraction as h = offset + γ·o, linear in the
+/// point's offset o: one 2-vector γ per object, in the template's frame (so it turns
+/// with the object), and one offset for the appearance as a whole.
 #[derive(Clone, Copy, Debug, Default)]
 pub(crate) struct Parallax {
     /// p − c at this level, pixels.
     pub from_centre: (f32, f32),
     /// γ at this level (per level pixel).
     pub gamma: [f32; 2],
+    /// The whole appearance's height (`ParallaxModel::offset`).
+    pub offset: f32,
 }
 
 impl Parallax {
     #[inline]
-    fn displacement(&self, p: &TemplatePoint) -> (f32, f32) {
+    pub(crate) fn displacement(&self, p: &TemplatePoint) -> (f32, f32) {
         // Ring points are platform beside the silhouette: they stay where the flat
         // template has them (measured: letting them follow γ·o as well costs the
         // duck 1.5 % SR and 2.8° AAE).
-        let h = if p.ring { 0.0 } else { self.gamma[0] * p.dx + self.gamma[1] * p.dy };
+        let h = self.offset + if p.ring { 0.0 } else { self.gamma[0] * p.dx + self.gamma[1] * p.dy };
         (self.from_centre.0 * h, self.from_centre.1 * h)
     }
 }

@@ -83,13 +83,20 @@ pub struct Template {
     interior: Vec<TemplateLevel>,
 }
 
-/// How high the template's points stand, as fractions of the camera height above
-/// the reference point: γ·o for a point of the object at offset o (native pixels,
-/// at the annotated angle); the ring points just outside the mask stay flat.
+/// How high the template's points stand above the reference point, as fractions of
+/// their distance below the camera: `offset` + γ·o for a point of the object at
+/// offset o (native pixels, at the annotated angle); the ring points just outside
+/// the mask get the offset only.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct ParallaxModel {
     /// Per native pixel, in the template's frame (it turns with the object).
     pub gamma: [f64; 2],
+    /// The height of the template's appearance as a whole above the reference
+    /// point (see `crate::fit_reference_offset`). No unlabeled image can tell it
+    /// from a shift of the object, so it comes from the scene's geometry; 0 = the
+    /// appearance stands at the reference point's height.
+    #[serde(default)]
+    pub offset: f64,
 }
 
 #[derive(Deserialize)]
@@ -205,6 +212,7 @@ impl Template {
         crate::score::Parallax {
             from_centre: ((u - centre.0) as f32, (v - centre.1) as f32),
             gamma: self.parallax.gamma.map(|g| (g / scale) as f32),
+            offset: self.parallax.offset as f32,
         }
     }
 

@@ -22,6 +22,9 @@ pub struct DatasetMeta {
     /// Height of the object's reference point above the platform (m), when the
     /// file says: the point whose projection (u, v) is.
     pub reference_height_m: Option<f64>,
+    /// Height of the object's highest point above the platform (m), when the file
+    /// says (`object.height_m`).
+    pub object_height_m: Option<f64>,
 }
 
 /// The pinhole camera of a data set (`dataset.json` `camera`): looking straight down
@@ -44,6 +47,12 @@ struct MetaFile {
     keypoints: Vec<MetaKeypoint>,
     camera: Option<DatasetCamera>,
     conventions: Option<MetaConventions>,
+    object: Option<MetaObject>,
+}
+
+#[derive(Deserialize)]
+struct MetaObject {
+    height_m: Option<f64>,
 }
 
 #[derive(Deserialize)]
@@ -182,6 +191,7 @@ fn read_meta(path: &Path) -> Result<DatasetMeta, DatasetError> {
             keypoint_names: vec![],
             camera: None,
             reference_height_m: None,
+            object_height_m: None,
         });
     }
     let text = std::fs::read_to_string(path).map_err(|e| DatasetError::unreadable(path, e))?;
@@ -209,12 +219,30 @@ fn read_meta(path: &Path) -> Result<DatasetMeta, DatasetError> {
             ));
         }
     }
+    let object_height_m = file.object.and_then(|o| o.height_m);
+    if let Some(h) = object_height_m {
+        if !(h.is_finite() && h > 0.0) || reference_height_m.is_some_and(|r| r > h) {
+            return Err(DatasetError::invalid(
+                path,
+                format!("object height {h} m must be positive and not below the reference point"),
+            ));
+        }
+        if let Some(c) = &file.camera {
+            if h >= c.height_m {
+                return Err(DatasetError::invalid(
+                    path,
+                    format!("object height {h} m must lie below the camera ({} m)", c.height_m),
+                ));
+            }
+        }
+    }
     Ok(DatasetMeta {
         name: file.name.or_else(fallback).unwrap_or_default(),
         symmetry_order,
         keypoint_names: file.keypoints.into_iter().map(|k| k.name).collect(),
         camera: file.camera,
         reference_height_m,
+        object_height_m,
     })
 }
 

@@ -3,7 +3,8 @@
 
 use crate::TrainError;
 use pr3_align::{
-    angle_weight_for, fit_parallax, rotation_ambiguity, AlignConfig, ParallaxFit, ParallaxModel, Template,
+    angle_weight_for, fit_parallax, fit_reference_offset, Anchor, rotation_ambiguity, AlignConfig, ParallaxFit, ParallaxModel,
+    SceneHeights, Template,
 };
 use pr3_synth::dataset::read_image;
 use pr3_synth::Dataset;
@@ -63,5 +64,51 @@ pub fn calibrate_parallax(
         fit.score_fitted,
         started.elapsed().as_secs_f64()
     );
-    Ok((AlignConfig { parallax: fit.model, ..*cfg }, Some(fit)))
+    let mut model = fit.model;
+    match scene_heights(dataset)? {
+        None => eprintln!(
+            "parallax: no offset (dataset.json gives no camera height, object height and reference point height): \
+             off the optical axis a tall object is found displaced outward"
+        ),
+        Some(heights) => {
+            let fitted = template.clone().with_parallax(model);
+            let aligned: Vec<_> = fit.aligned.iter().map(|&(i, pose)| (&images[i], pose)).collect();
+            match fit_reference_offset(&fitted, &aligned, &heights) {
+                Some(r) => {
+                    eprintln!(
+                        "parallax: offset {:.4}, {} ({}/{} template cells fitted, {:.4} to {:.4}; \
+                         object top {:.4}, platform {:.4} from the reference point)",
+                        r.offset,
+                        match r.anchor {
+                            Anchor::Top => "the highest cell at the object's top",
+                            Anchor::Middle => "cells in the middle of platform to top (too few fitted to find the top)",
+                        },
+                        r.cells_used,
+                        r.cells,
+                        r.lowest_cell,
+                        r.highest_cell,
+                        r.top_parallax,
+                        r.platform_parallax
+                    );
+                    model.offset = r.offset;
+                }
+                None => eprintln!("parallax: no offset (no template cell's height could be fitted)"),
+            }
+        }
+    }
+    Ok((AlignConfig { parallax: model, ..*cfg }, Some(ParallaxFit { model, ..fit })))
+}
+
+/// The scene's heights from the data set's `dataset.json`, when it gives all three.
+fn scene_heights(dataset: &Dataset) -> Result<Option<SceneHeights>, TrainError> {
+    let meta = &dataset.meta;
+    let (Some(camera), Some(object_top_m), Some(reference_m)) = (meta.camera, meta.object_height_m, meta.reference_height_m)
+    else {
+        return Ok(None);
+    };
+    let heights = SceneHeights { camera_m: camera.height_m, object_top_m, reference_m };
+    heights
+        .check()
+        .map_err(|what| TrainError::Invalid(format!("{}: {what}", dataset.root.join("dataset.json").display())))?;
+    Ok(Some(heights))
 }

@@ -1,0 +1,272 @@
+//! Where the aligned appearance stands relative to the labelled reference point:
+//! the parallax model's `offset`.
+//!
+//! A template aligns where the object's visible surface is. Off the optical axis a
+//! surface standing above the reference point appears displaced outward by
+//! (p − c)·z/(H − z), so a tall object (a mug: rim 5 cm above its mid-height under a
+//! camera at 1.4 m) is found a few pixels too far from the image centre, and more
+//! the farther out it lies. No unlabeled image tells that displacement from a real
+//! shift, but two facts of the scene do: how far the object's top stands above the
+//! reference point, and where the camera is. With them, the object's *relative*
+//! height profile, which the unlabeled images do show, is anchored: the template is
+//! cut into cells, each cell's height is fitted on its own over the unlabeled
+//! images (how far its points move against the rest of the template as the object
+//! moves across the view), and the cells are placed between the platform and the
+//! object's top.
+//!
+//! Where most of the view carries structure, its highest cell is taken to be the
+//! object's top (a mug: its rim is its top, and its structure). Where most of it is
+//! plain surface (a rubber duck's yellow crown), the top may well be among the
+//! cells that could not be fitted, and all that is known is that every fitted cell
+//! lies between the platform and the top: the offset is then the middle of the
+//! range that allows, the choice whose worst case is least wrong. The share that
+//! separates the two (half the cells) is set between the two objects measured
+//! (mug 65 %, duck 32 %); see bench/RESULTS.md.
+
+use crate::pyramid::Pyramid;
+use crate::template::{Template, TemplatePoint};
+use image::RgbImage;
+use pr3_types::ImagePose;
+use serde::{Deserialize, Serialize};
+
+/// Heights of the scene above the platform, metres, as the recipe's calibration
+/// and the object's drawing give them.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SceneHeights {
+    /// The camera's centre of projection.
+    pub camera_m: f64,
+    /// The object's highest point.
+    pub object_top_m: f64,
+    /// The point whose projection the labels (u, v) are.
+    pub reference_m: f64,
+}
+
+impl SceneHeights {
+    /// The object's top as a parallax height above the reference point:
+    /// (z_top − z_ref) / (H − z_top).
+    pub fn top_parallax(&self) -> f64 {
+        (self.object_top_m - self.reference_m) / (self.camera_m - self.object_top_m)
+    }
+
+    /// Why these heights describe no real scene, if they do not.
+    pub fn check(&self) -> Result<(), String> {
+        let ok = |x: f64| x.is_finite() && x >= 0.0;
+        if !(ok(self.camera_m) && ok(self.object_top_m) && ok(self.reference_m)) {
+            return Err(format!("heights must be finite and not negative: {self:?}"));
+        }
+        if self.reference_m > self.object_top_m {
+            return Err(format!(
+                "the reference point ({} m) stands above the object's top ({} m)",
+                self.reference_m, self.object_top_m
+            ));
+        }
+        if self.object_top_m >= self.camera_m {
+            return Err(format!(
+                "the object's top ({} m) is not below the camera ({} m)",
+                self.object_top_m, self.camera_m
+            ));
+        }
+        Ok(())
+    }
+
+    /// The platform as a parallax height relative to the reference point:
+    /// −z_ref / H.
+    pub fn platform_parallax(&self) -> f64 {
+        -self.reference_m / self.camera_m
+    }
+}
+
+/// How [`fit_reference_offset`] placed the fitted cells.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Anchor {
+    /// The highest cell at the object's top.
+    Top,
+    /// The middle of the offsets that keep every cell between platform and top.
+    Middle,
+}
+
+/// What [`fit_reference_offset`] found.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ReferenceFit {
+    /// The parallax model's offset.
+    pub offset: f64,
+    pub anchor: Anchor,
+    /// The object's top and the platform as parallax heights relative to the
+    /// reference point.
+    pub top_parallax: f64,
+    pub platform_parallax: f64,
+    /// The highest and lowest fitted cell heights relative to the aligned
+    /// appearance.
+    pub highest_cell: f64,
+    pub lowest_cell: f64,
+    /// Cells whose height could be fitted, of those with enough points.
+    pub cells_used: usize,
+    pub cells: usize,
+}
+
+/// Cells per side of the template's bounding box.
+const GRID: usize = 6;
+/// A cell with fewer points is not fitted.
+const MIN_CELL_POINTS: usize = 24;
+/// The heights tried per cell: ±STEPS × STEP, relative to the template's model.
+const STEPS: i32 = 20;
+const STEP: f64 = 0.004;
+/// The share of cells that must be fitted for the highest to count as the top.
+const MIN_TOP_COVERAGE: f64 = 0.5;
+/// A cell counts when its best mean correlation over the images reaches this and
+/// stands this far above its worst: a cell without structure has a flat curve.
+const MIN_PEAK: f64 = 0.5;
+const MIN_PROMINENCE: f64 = 0.05;
+
+/// Fits the offset for `template` (with its fitted γ, any offset ignored) from
+/// `images` at the poses `template` aligned them to. `None` when no cell's height
+/// could be fitted (too few images off the optical axis, or no structure).
+pub fn fit_reference_offset(
+    template: &Template,
+    images: &[(&RgbImage, ImagePose)],
+    heights: &SceneHeights,
+) -> Option<ReferenceFit> {
+    let k = template.finest;
+    let interior = template.interior_only();
+    let level = interior.level(k);
+    let cells = cells_of(&level.points);
+    let scale = 0.5f64.powi(k as i32);
+    let mut curves = vec![vec![0.0f64; (2 * STEPS + 1) as usize]; cells.len()];
+    for (image, pose) in images {
+        let pyramid = Pyramid::new(&resized(image, template.native_size), None, template.features, k, k);
+        let plane = pyramid.level(k);
+        let pose = pose.rescaled(image.dimensions(), template.native_size);
+        let (u, v) = (pose.u * scale, pose.v * scale);
+        let mut parallax = template.parallax_at(k, u, v);
+        parallax.offset = 0.0;
+        let (s, c) = (pose.theta_deg - template.pose.theta_deg).to_radians().sin_cos();
+        for (cell, curve) in cells.iter().zip(&mut curves) {
+            for (j, value) in curve.iter_mut().enumerate() {
+                let delta = f64::from(j as i32 - STEPS) * STEP;
+                let samples = cell.iter().map(|&i| {
+                    let p = &level.points[i];
+                    let (px, py) = parallax.displacement(p);
+                    let (dx, dy) = (f64::from(p.dx), f64::from(p.dy));
+                    let x = u + c * dx + s * dy + f64::from(px) + f64::from(parallax.from_centre.0) * delta;
+                    let y = v - s * dx + c * dy + f64::from(py) + f64::from(parallax.from_centre.1) * delta;
+                    (p, plane.bilinear(x as f32, y as f32))
+                });
+                *value += correlation(samples, &level.sectors[0].channel_weights);
+            }
+        }
+    }
+    let gamma_at = |p: &TemplatePoint| {
+        let g = template.parallax.gamma;
+        (g[0] * f64::from(p.dx) + g[1] * f64::from(p.dy)) / scale
+    };
+    let n = images.len().max(1) as f64;
+    let fitted: Vec<f64> = cells
+        .iter()
+        .zip(&curves)
+        .filter_map(|(cell, curve)| {
+            let curve: Vec<f64> = curve.iter().map(|s| s / n).collect();
+            let plane = cell.iter().map(|&i| gamma_at(&level.points[i])).sum::<f64>() / cell.len() as f64;
+            let delta = peak(&curve)? * STEP;
+            Some(plane + delta)
+        })
+        .collect();
+    let highest_cell = fitted.iter().copied().reduce(f64::max)?;
+    let lowest_cell = fitted.iter().copied().reduce(f64::min)?;
+    let (top_parallax, platform_parallax) = (heights.top_parallax(), heights.platform_parallax());
+    let coverage = fitted.len() as f64 / cells.len() as f64;
+    let (anchor, offset) = if coverage >= MIN_TOP_COVERAGE {
+        (Anchor::Top, top_parallax - highest_cell)
+    } else {
+        (Anchor::Middle, 0.5 * ((top_parallax - highest_cell) + (platform_parallax - lowest_cell)))
+    };
+    Some(ReferenceFit {
+        offset,
+        anchor,
+        top_parallax,
+        platform_parallax,
+        highest_cell,
+        lowest_cell,
+        cells_used: fitted.len(),
+        cells: cells.len(),
+    })
+}
+
+fn resized(image: &RgbImage, size: (u32, u32)) -> std::borrow::Cow<'_, RgbImage> {
+    if image.dimensions() == size {
+        std::borrow::Cow::Borrowed(image)
+    } else {
+        std::borrow::Cow::Owned(image::imageops::resize(image, size.0, size.1, image::imageops::FilterType::Triangle))
+    }
+}
+
+/// The points' indices grouped by a GRID × GRID grid over their bounding box; cells
+/// with too few points are left out.
+fn cells_of(points: &[TemplatePoint]) -> Vec<Vec<usize>> {
+    let (mut x0, mut y0, mut x1, mut y1) = (f32::MAX, f32::MAX, f32::MIN, f32::MIN);
+    for p in points {
+        (x0, y0, x1, y1) = (x0.min(p.dx), y0.min(p.dy), x1.max(p.dx), y1.max(p.dy));
+    }
+    let size = ((x1 - x0).max(y1 - y0) / GRID as f32).max(1.0);
+    let mut cells = vec![Vec::new(); GRID * GRID];
+    for (i, p) in points.iter().enumerate() {
+        let cx = (((p.dx - x0) / size) as usize).min(GRID - 1);
+        let cy = (((p.dy - y0) / size) as usize).min(GRID - 1);
+        cells[cy * GRID + cx].push(i);
+    }
+    cells.retain(|c| c.len() >= MIN_CELL_POINTS);
+    cells
+}
+
+/// Weighted Pearson correlation between the template's values and the samples, per
+/// channel, averaged with the channel weights. The points' values are zero-mean over
+/// the whole template, not over a cell, so the cell's own means are taken out here.
+fn correlation<'a>(samples: impl Iterator<Item = (&'a TemplatePoint, [f32; 4])>, channels: &[f32; 3]) -> f64 {
+    let mut sums = [[0.0f64; 6]; 3]; // w, wa, wx, waa, wxx, wax
+    for (p, x) in samples {
+        let w = f64::from(p.weight);
+        for c in 0..3 {
+            let a = f64::from(p.value[c]) / w.max(1e-12);
+            let xc = f64::from(x[c]);
+            let s = &mut sums[c];
+            s[0] += w;
+            s[1] += w * a;
+            s[2] += w * xc;
+            s[3] += w * a * a;
+            s[4] += w * xc * xc;
+            s[5] += w * a * xc;
+        }
+    }
+    let (mut total, mut weight) = (0.0, 0.0);
+    for c in 0..3 {
+        let [w, wa, wx, waa, wxx, wax] = sums[c];
+        if channels[c] == 0.0 || w <= 0.0 {
+            continue;
+        }
+        let var_a = waa - wa * wa / w;
+        let var_x = wxx - wx * wx / w;
+        let cov = wax - wa * wx / w;
+        let r = if var_a > 1e-12 && var_x > 1e-12 { cov / (var_a * var_x).sqrt() } else { 0.0 };
+        total += f64::from(channels[c]) * r;
+        weight += f64::from(channels[c]);
+    }
+    if weight > 0.0 {
+        total / weight
+    } else {
+        0.0
+    }
+}
+
+/// The vertex of the parabola through the best sample and its neighbours, in steps
+/// from the curve's middle; `None` for a curve without a clear interior peak.
+fn peak(curve: &[f64]) -> Option<f64> {
+    let (best, &top) = curve.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1))?;
+    let bottom = curve.iter().copied().fold(f64::MAX, f64::min);
+    if top < MIN_PEAK || top - bottom < MIN_PROMINENCE || best == 0 || best + 1 == curve.len() {
+        return None;
+    }
+    let (l, r) = (curve[best - 1], curve[best + 1]);
+    let curvature = l - 2.0 * top + r;
+    let shift = if curvature < 0.0 { (0.5 * (l - r) / curvature).clamp(-0.5, 0.5) } else { 0.0 };
+    Some(best as f64 + shift - f64::from(STEPS))
+}

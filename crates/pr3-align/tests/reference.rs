@@ -1,0 +1,100 @@
+//! The parallax offset: a tall object off the optical axis is found displaced
+//! outward by its height unless the scene's heights anchor the template.
+
+use image::{GrayImage, Rgb, RgbImage};
+use pr3_align::{align, fit_parallax, fit_reference_offset, AlignConfig, Anchor, SceneHeights, Template};
+use pr3_types::ImagePose;
+
+const W: u32 = 400;
+const H: u32 = 300;
+const CENTRE: (f64, f64) = (W as f64 / 2.0, H as f64 / 2.0);
+
+/// A textured disc (radius 50 px, a pattern in the object's frame so that every
+/// part of it has structure and no rotation maps it onto itself), its reference
+/// point at `pose`, its whole visible surface standing `lift` (as a parallax
+/// height) above the reference point: drawn at P + (P − c)·lift.
+fn render(pose: ImagePose, lift: f64) -> (RgbImage, GrayImage) {
+    let (s, c) = pose.theta_deg.to_radians().sin_cos();
+    let centre = (pose.u + (pose.u - CENTRE.0) * lift, pose.v + (pose.v - CENTRE.1) * lift);
+    let mut image = RgbImage::new(W, H);
+    let mut mask = GrayImage::new(W, H);
+    for y in 0..H {
+        for x in 0..W {
+            let (du, dv) = (f64::from(x) + 0.5 - centre.0, f64::from(y) + 0.5 - centre.1);
+            // Object frame: forward +a, left +b (screen up at 0°).
+            let (a, b) = (c * du - s * dv, -(s * du + c * dv));
+            let mut value = [0.3, 0.35, 0.45];
+            if a.hypot(b) <= 50.0 {
+                value = [
+                    0.5 + 0.35 * (a / 6.0).sin() * (b / 9.0).cos(),
+                    0.5 + 0.35 * (b / 5.0 + a / 11.0).sin(),
+                    0.35 + 0.25 * ((a + 2.0 * b) / 13.0).cos(),
+                ];
+                mask.put_pixel(x, y, image::Luma([255]));
+            }
+            image.put_pixel(x, y, Rgb(value.map(|v| (v * 255.0).round() as u8)));
+        }
+    }
+    (image, mask)
+}
+
+#[test]
+fn scene_heights_give_the_parallax_of_top_and_platform_and_refuse_impossible_scenes() {
+    let heights = SceneHeights { camera_m: 1.4081, object_top_m: 0.1, reference_m: 0.05 };
+    assert!((heights.top_parallax() - 0.05 / 1.3081).abs() < 1e-12);
+    assert!((heights.platform_parallax() + 0.05 / 1.4081).abs() < 1e-12);
+    assert!(heights.check().is_ok());
+    let above = SceneHeights { reference_m: 0.2, ..heights };
+    assert!(above.check().unwrap_err().contains("above the object's top"));
+    let through = SceneHeights { object_top_m: 1.5, ..heights };
+    assert!(through.check().unwrap_err().contains("not below the camera"));
+    let nan = SceneHeights { camera_m: f64::NAN, ..heights };
+    assert!(nan.check().is_err());
+}
+
+#[test]
+fn the_offset_anchors_a_structured_top_and_removes_the_outward_displacement() {
+    // The object's surface, all of it structured, stands at its top, 0.04 (as a
+    // parallax height) above the reference point: 4 % of the distance from the image
+    // centre, 5.6 px at 140 px out.
+    let lift = 0.04;
+    let heights = SceneHeights { camera_m: 1.04, object_top_m: 0.04, reference_m: 0.0 };
+    assert!((heights.top_parallax() - lift).abs() < 1e-12);
+    let annotated = ImagePose::new(CENTRE.0, CENTRE.1, 0.0);
+    let (image, mask) = render(annotated, lift);
+    let cfg = AlignConfig::default();
+    let template = Template::new(&image, &mask, annotated, 1, &cfg).unwrap();
+    let views: Vec<RgbImage> = [
+        (70.0, 60.0, 30.0),
+        (330.0, 70.0, 110.0),
+        (80.0, 235.0, 200.0),
+        (320.0, 230.0, 290.0),
+        (200.0, 60.0, 250.0),
+        (65.0, 150.0, 75.0),
+        (335.0, 150.0, 160.0),
+        (200.0, 240.0, 340.0),
+    ]
+    .iter()
+    .map(|&(u, v, t)| render(ImagePose::new(u, v, t), lift).0)
+    .collect();
+    let parallax = fit_parallax(&template, &views, &cfg, |_, _| {});
+    assert_eq!(parallax.aligned.len(), views.len(), "every view aligned");
+    let fitted = template.clone().with_parallax(parallax.model);
+    let aligned: Vec<_> = parallax.aligned.iter().map(|&(i, pose)| (&views[i], pose)).collect();
+    let fit = fit_reference_offset(&fitted, &aligned, &heights).expect("cells fitted");
+    assert_eq!(fit.anchor, Anchor::Top, "a structured view anchors at its top: {fit:?}");
+    assert!((fit.offset - lift).abs() < 0.004, "offset {:.4}, planted {lift}: {fit:?}", fit.offset);
+
+    // A new view off the axis: the flat model finds the surface, 140·0.04 px out;
+    // with the offset, the reference point.
+    let truth = ImagePose::new(CENTRE.0 + 140.0, CENTRE.1, 45.0);
+    let (view, _) = render(truth, lift);
+    let error = |t: &Template| {
+        let p = align(t, &view, &truth, &cfg).pose;
+        (p.u - truth.u).hypot(p.v - truth.v)
+    };
+    let anchored = fitted.clone().with_parallax(pr3_align::ParallaxModel { offset: fit.offset, ..parallax.model });
+    let (before, after) = (error(&fitted), error(&anchored));
+    assert!(before > 4.5, "the flat model is displaced outward: {before:.2} px");
+    assert!(after < 0.8, "the anchored model finds the reference point: {after:.2} px (flat {before:.2})");
+}
