@@ -38,6 +38,9 @@ pub struct TrainArgs {
     /// Ablation: the network's pose alone, no template alignment at inference.
     #[arg(long)]
     no_align: bool,
+    /// Ablation: no parallax offset from the scene's heights in dataset.json.
+    #[arg(long)]
+    no_offset: bool,
     /// Template alignment: how much a point's weight follows how strongly it
     /// changes when the object turns (0-1). Default (quick): set from how nearly the
     /// annotated view matches itself turned (0 for the duck, 0.25 for the mug).
@@ -82,6 +85,7 @@ pub fn train(args: TrainArgs) -> Result<()> {
         no_awl: args.no_awl,
         no_ssf: args.no_ssf,
         no_align: args.no_align,
+        no_offset: args.no_offset,
     };
     let mut cfg = TrainConfig::preset(args.preset.into(), ablation, args.seed);
     if let Some(head) = args.head {
@@ -261,7 +265,7 @@ pub fn calibrate(model: &Path, dataset: &Path, images: usize) -> Result<()> {
     let dir = model.join(pr3_net::checkpoint::TEMPLATE_DIR);
     let template = pr3_align::Template::load(&dir, checkpoint.net.symmetry_order, &align)
         .context("cannot load the model's template")?;
-    let (align, _) = pr3_train::calibrate::calibrate_parallax(&dataset, &template, &align, images)?;
+    let (align, _) = pr3_train::calibrate::calibrate_parallax(&dataset, &template, &align, images, true)?;
     checkpoint.align = Some(align);
     pr3_net::checkpoint::write_config(model, &checkpoint).context("cannot rewrite the model config")?;
     Ok(())

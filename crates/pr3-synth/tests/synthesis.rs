@@ -123,3 +123,26 @@ fn bad_data_sets_are_refused_with_the_file_named() {
     std::fs::remove_file(&mask).unwrap();
     expect_error(root, "not found", "mask.png");
 }
+
+#[test]
+fn scene_heights_in_dataset_json_are_read_and_impossible_ones_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    toy::write_toy_dataset(dir.path(), 1, 1, 1).unwrap();
+    let root = dir.path();
+    let meta = |object_height: f64| {
+        serde_json::json!({
+            "symmetry_order": 1,
+            "camera": {"fx": 500.0, "fy": 500.0, "cx": 48.0, "cy": 32.0, "nominal_height_above_platform_m": 1.0},
+            "conventions": {"reference_point_object_frame_m": [0.0, 0.0, 0.05]},
+            "object": {"height_m": object_height},
+        })
+        .to_string()
+    };
+    std::fs::write(root.join("dataset.json"), meta(0.1)).unwrap();
+    let dataset = Dataset::load(root).unwrap();
+    assert_eq!((dataset.meta.object_height_m, dataset.meta.reference_height_m), (Some(0.1), Some(0.05)));
+    std::fs::write(root.join("dataset.json"), meta(0.02)).unwrap();
+    expect_error(root, "not below the reference point", "dataset.json");
+    std::fs::write(root.join("dataset.json"), meta(1.2)).unwrap();
+    expect_error(root, "below the camera", "dataset.json");
+}

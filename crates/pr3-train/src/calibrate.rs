@@ -33,12 +33,14 @@ pub fn auto_angle_weight(dataset: &Dataset, cfg: &AlignConfig) -> Result<AlignCo
 }
 
 /// Fits the parallax on up to `max_images` unlabeled images, spread over the set,
-/// and returns `cfg` with it. Prints a line per tenth of the work.
+/// and, with `offset` and where dataset.json gives the scene's heights, its offset
+/// (`pr3_align::fit_reference_offset`); returns `cfg` with it. Prints a line per tenth of the work.
 pub fn calibrate_parallax(
     dataset: &Dataset,
     template: &Template,
     cfg: &AlignConfig,
     max_images: usize,
+    offset: bool,
 ) -> Result<(AlignConfig, Option<ParallaxFit>), TrainError> {
     let paths = &dataset.unlabeled;
     if paths.is_empty() || max_images == 0 {
@@ -65,7 +67,8 @@ pub fn calibrate_parallax(
         started.elapsed().as_secs_f64()
     );
     let mut model = fit.model;
-    match scene_heights(dataset)? {
+    match if offset { scene_heights(dataset)? } else { None } {
+        None if !offset => eprintln!("parallax: no offset (switched off)"),
         None => eprintln!(
             "parallax: no offset (dataset.json gives no camera height, object height and reference point height): \
              off the optical axis a tall object is found displaced outward"

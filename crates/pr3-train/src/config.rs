@@ -25,6 +25,8 @@ pub struct Ablation {
     pub no_ssf: bool,
     /// No template alignment after the network at inference.
     pub no_align: bool,
+    /// No parallax offset from the scene's heights.
+    pub no_offset: bool,
 }
 
 /// Everything one training run needs.
@@ -66,6 +68,10 @@ pub struct TrainConfig {
     pub align: Option<AlignConfig>,
     /// Unlabeled images the alignment's parallax is fitted on (0: none, flat).
     pub parallax_images: usize,
+    /// Fit the parallax offset from the scene's heights in dataset.json
+    /// (`pr3_align::fit_reference_offset`).
+    #[serde(default)]
+    pub reference_offset: bool,
     /// Set the alignment's angle weight from the annotated view's rotational
     /// ambiguity (`pr3_align::angle_weight_for`) rather than keep `align`'s.
     #[serde(default)]
@@ -91,6 +97,9 @@ impl TrainConfig {
         }
         if ablation.no_awl {
             cfg.awl = false;
+        }
+        if ablation.no_offset {
+            cfg.reference_offset = false;
         }
         if ablation.no_ssf {
             cfg.ssf = false;
@@ -158,6 +167,7 @@ impl TrainConfig {
             heatmap_loss_scale: 1000.0,
             align: Some(AlignConfig::default()),
             parallax_images: 40,
+            reference_offset: true,
             auto_angle_weight: true,
             seed,
             workers: 1,
@@ -196,6 +206,7 @@ impl TrainConfig {
             // The paper has no alignment step.
             align: None,
             parallax_images: 0,
+            reference_offset: false,
             auto_angle_weight: false,
             seed,
             workers: 2,

@@ -181,7 +181,7 @@ pub fn train(dataset: &Dataset, cfg: &TrainConfig, device: Device, out: &Path) -
     );
     let (align, parallax) = match (&align_cfg, &template) {
         (Some(a), Some(t)) => {
-            let (a, fit) = calibrate_parallax(dataset, t, a, cfg.parallax_images)?;
+            let (a, fit) = calibrate_parallax(dataset, t, a, cfg.parallax_images, cfg.reference_offset)?;
             (Some(a), fit)
         }
         _ => (None, None),

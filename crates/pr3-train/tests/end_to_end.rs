@@ -41,7 +41,9 @@ fn short_training_beats_an_untrained_model() {
     untrained_cfg.ssf = false;
     pr3_train::train(&dataset, &untrained_cfg, Device::Cpu, &untrained_dir).unwrap();
     let trained_dir = dir.path().join("trained");
-    let report = pr3_train::train(&dataset, &tiny_config(4), Device::Cpu, &trained_dir).unwrap();
+    // 8 epochs, not 4: libtorch's CPU kernels differ between processors, and on an
+    // AMD EPYC VM 4 epochs reached only APE 70 against 96 untrained (8: 31.8).
+    let report = pr3_train::train(&dataset, &tiny_config(8), Device::Cpu, &trained_dir).unwrap();
     assert!(report.last_finetune_loss.is_some(), "fine-tuning ran");
     for file in ["config.json", "model.safetensors", "metrics.json", "template/image.png", "template/mask.png"] {
         assert!(trained_dir.join(file).is_file(), "{file} written");
