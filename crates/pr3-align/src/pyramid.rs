@@ -162,6 +162,16 @@ impl Pyramid {
     }
 }
 
+/// `image` at `size` (the same camera at another resolution setting), borrowed when
+/// it already is.
+pub(crate) fn resized(image: &RgbImage, size: (u32, u32)) -> std::borrow::Cow<'_, RgbImage> {
+    if image.dimensions() == size {
+        std::borrow::Cow::Borrowed(image)
+    } else {
+        std::borrow::Cow::Owned(image::imageops::resize(image, size.0, size.1, image::imageops::FilterType::Triangle))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -23,7 +23,7 @@
 //! separates the two (half the cells) is set between the two objects measured
 //! (mug 65 %, duck 32 %); see bench/RESULTS.md.
 
-use crate::pyramid::Pyramid;
+use crate::pyramid::{resized, Pyramid};
 use crate::template::{Template, TemplatePoint};
 use image::RgbImage;
 use pr3_types::ImagePose;
@@ -190,14 +190,6 @@ pub fn fit_reference_offset(
         cells_used: fitted.len(),
         cells: cells.len(),
     })
-}
-
-fn resized(image: &RgbImage, size: (u32, u32)) -> std::borrow::Cow<'_, RgbImage> {
-    if image.dimensions() == size {
-        std::borrow::Cow::Borrowed(image)
-    } else {
-        std::borrow::Cow::Owned(image::imageops::resize(image, size.0, size.1, image::imageops::FilterType::Triangle))
-    }
 }
 
 /// The points' indices grouped by a GRID × GRID grid over their bounding box; cells

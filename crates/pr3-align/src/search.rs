@@ -1,6 +1,6 @@
 //! Coarse-to-fine pose search.
 
-use crate::pyramid::{Features, Plane, Pyramid};
+use crate::pyramid::{resized, Features, Plane, Pyramid};
 use crate::score::{score_continuous, score_lattice, LatticeOffsets};
 use crate::template::{ParallaxModel, Template};
 use image::RgbImage;
@@ -117,15 +117,9 @@ struct Candidate {
 pub fn align(template: &Template, image: &RgbImage, prior: &ImagePose, cfg: &AlignConfig) -> Alignment {
     let native = template.native_size;
     let own = image.dimensions();
-    let resized;
-    let image = if own == native {
-        image
-    } else {
-        resized = image::imageops::resize(image, native.0, native.1, image::imageops::FilterType::Triangle);
-        &resized
-    };
+    let image = resized(image, native);
     let prior = prior.rescaled(own, native);
-    let pyramid = Pyramid::new(image, None, template.features, template.finest, template.coarsest);
+    let pyramid = Pyramid::new(&image, None, template.features, template.finest, template.coarsest);
     let mut best = search(template, &pyramid, &prior, cfg);
     if cfg.global_below.is_some_and(|threshold| f64::from(best.score) < threshold) {
         let whole = AlignConfig { search_radius_px: f64::from(native.0.max(native.1)), ..*cfg };
