@@ -36,7 +36,7 @@ impl EpochProgress {
         self.bar.inc(1);
         self.bar.set_message(format!("loss {mean_loss:.4}"));
         let tenth = (self.steps / 10).max(1);
-        if self.lines && self.done % tenth == 0 && self.done < self.steps {
+        if self.lines && self.done.is_multiple_of(tenth) && self.done < self.steps {
             let rate = self.done as f64 / self.started.elapsed().as_secs_f64();
             eprintln!("{}: step {}/{} ({rate:.2} steps/s), loss {mean_loss:.4}", self.label, self.done, self.steps);
         }
