@@ -14,6 +14,18 @@ const CENTRE: (f64, f64) = (W as f64 / 2.0, H as f64 / 2.0);
 /// point at `pose`, its whole visible surface standing `lift` (as a parallax
 /// height) above the reference point: drawn at P + (P − c)·lift.
 fn render(pose: ImagePose, lift: f64) -> (RgbImage, GrayImage) {
+    render_with(pose, lift, |a, b| {
+        Some([
+            0.5 + 0.35 * (a / 6.0).sin() * (b / 9.0).cos(),
+            0.5 + 0.35 * (b / 5.0 + a / 11.0).sin(),
+            0.35 + 0.25 * ((a + 2.0 * b) / 13.0).cos(),
+        ])
+    })
+}
+
+/// As [`render`] with `surface(a, b)` (object frame) the colour of the disc, `None`
+/// for its plain colour.
+fn render_with(pose: ImagePose, lift: f64, surface: impl Fn(f64, f64) -> Option<[f64; 3]>) -> (RgbImage, GrayImage) {
     let (s, c) = pose.theta_deg.to_radians().sin_cos();
     let centre = (pose.u + (pose.u - CENTRE.0) * lift, pose.v + (pose.v - CENTRE.1) * lift);
     let mut image = RgbImage::new(W, H);
@@ -25,11 +37,7 @@ fn render(pose: ImagePose, lift: f64) -> (RgbImage, GrayImage) {
             let (a, b) = (c * du - s * dv, -(s * du + c * dv));
             let mut value = [0.3, 0.35, 0.45];
             if a.hypot(b) <= 50.0 {
-                value = [
-                    0.5 + 0.35 * (a / 6.0).sin() * (b / 9.0).cos(),
-                    0.5 + 0.35 * (b / 5.0 + a / 11.0).sin(),
-                    0.35 + 0.25 * ((a + 2.0 * b) / 13.0).cos(),
-                ];
+                value = surface(a, b).unwrap_or([0.85, 0.75, 0.2]);
                 mask.put_pixel(x, y, image::Luma([255]));
             }
             image.put_pixel(x, y, Rgb(value.map(|v| (v * 255.0).round() as u8)));
@@ -52,6 +60,18 @@ fn scene_heights_give_the_parallax_of_top_and_platform_and_refuse_impossible_sce
     assert!(nan.check().is_err());
 }
 
+/// The views the offset is fitted on: off the axis in every direction, turned.
+const VIEWS: [(f64, f64, f64); 8] = [
+    (70.0, 60.0, 30.0),
+    (330.0, 70.0, 110.0),
+    (80.0, 235.0, 200.0),
+    (320.0, 230.0, 290.0),
+    (200.0, 60.0, 250.0),
+    (65.0, 150.0, 75.0),
+    (335.0, 150.0, 160.0),
+    (200.0, 240.0, 340.0),
+];
+
 #[test]
 fn the_offset_anchors_a_structured_top_and_removes_the_outward_displacement() {
     // The object's surface, all of it structured, stands at its top, 0.04 (as a
@@ -64,19 +84,7 @@ fn the_offset_anchors_a_structured_top_and_removes_the_outward_displacement() {
     let (image, mask) = render(annotated, lift);
     let cfg = AlignConfig::default();
     let template = Template::new(&image, &mask, annotated, 1, &cfg).unwrap();
-    let views: Vec<RgbImage> = [
-        (70.0, 60.0, 30.0),
-        (330.0, 70.0, 110.0),
-        (80.0, 235.0, 200.0),
-        (320.0, 230.0, 290.0),
-        (200.0, 60.0, 250.0),
-        (65.0, 150.0, 75.0),
-        (335.0, 150.0, 160.0),
-        (200.0, 240.0, 340.0),
-    ]
-    .iter()
-    .map(|&(u, v, t)| render(ImagePose::new(u, v, t), lift).0)
-    .collect();
+    let views: Vec<RgbImage> = VIEWS.iter().map(|&(u, v, t)| render(ImagePose::new(u, v, t), lift).0).collect();
     let parallax = fit_parallax(&template, &views, &cfg, |_, _| {});
     assert_eq!(parallax.aligned.len(), views.len(), "every view aligned");
     let fitted = template.clone().with_parallax(parallax.model);
@@ -97,4 +105,34 @@ fn the_offset_anchors_a_structured_top_and_removes_the_outward_displacement() {
     let (before, after) = (error(&fitted), error(&anchored));
     assert!(before > 4.5, "the flat model is displaced outward: {before:.2} px");
     assert!(after < 0.8, "the anchored model finds the reference point: {after:.2} px (flat {before:.2})");
+}
+
+#[test]
+fn a_mostly_plain_view_puts_its_fitted_cells_midway_between_platform_and_top() {
+    // A plain disc with one small printed patch: the patch's cells can be fitted, the
+    // plain rest cannot, so nothing says whether the patch is the top; the offset
+    // puts the fitted cells in the middle of the range platform to top.
+    let lift = 0.02;
+    let patch = |a: f64, b: f64| {
+        ((20.0..40.0).contains(&a) && b.abs() < 10.0)
+            .then(|| [0.5 + 0.4 * (a / 3.0).sin(), 0.5 + 0.4 * (b / 2.5).cos(), 0.4 + 0.3 * ((a - b) / 4.0).sin()])
+    };
+    let heights = SceneHeights { camera_m: 1.0, object_top_m: 0.1, reference_m: 0.05 };
+    let annotated = ImagePose::new(CENTRE.0, CENTRE.1, 0.0);
+    let (image, mask) = render_with(annotated, lift, patch);
+    let cfg = AlignConfig::default();
+    let template = Template::new(&image, &mask, annotated, 1, &cfg).unwrap();
+    let views: Vec<RgbImage> =
+        VIEWS.iter().map(|&(u, v, t)| render_with(ImagePose::new(u, v, t), lift, patch).0).collect();
+    let parallax = fit_parallax(&template, &views, &cfg, |_, _| {});
+    let fitted = template.clone().with_parallax(parallax.model);
+    let aligned: Vec<_> = parallax.aligned.iter().map(|&(i, pose)| (&views[i], pose)).collect();
+    let fit = fit_reference_offset(&fitted, &aligned, &heights).expect("the patch's cells fitted");
+    assert_eq!(fit.anchor, Anchor::Middle, "too few cells fitted to find the top: {fit:?}");
+    assert!(fit.cells_used * 2 < fit.cells, "{fit:?}");
+    let (low, high) = (fit.platform_parallax - fit.lowest_cell, fit.top_parallax - fit.highest_cell);
+    assert!(low <= fit.offset && fit.offset <= high, "offset {:.4} outside [{low:.4}, {high:.4}]", fit.offset);
+    // The patch lies flat with the rest: its cells at 0, the offset midway.
+    let midway = 0.5 * (heights.top_parallax() + heights.platform_parallax());
+    assert!((fit.offset - midway).abs() < 0.004, "offset {:.4}, midway {midway:.4}: {fit:?}", fit.offset);
 }
