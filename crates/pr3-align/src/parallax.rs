@@ -39,6 +39,10 @@ pub struct ParallaxFit {
     /// The used images' indices and their poses aligned with the fitted model.
     #[serde(skip)]
     pub aligned: Vec<(usize, ImagePose)>,
+    /// How the model's offset was found, when it was (see
+    /// [`crate::fit_reference_offset`]; this function leaves it `None`).
+    #[serde(default)]
+    pub reference: Option<crate::ReferenceFit>,
 }
 
 /// Fits γ for `template` (whose own γ is ignored) on `images`; `progress` is called
@@ -80,6 +84,7 @@ pub fn fit_parallax(
             score_flat: 0.0,
             score_fitted: 0.0,
             aligned: Vec::new(),
+            reference: None,
         };
     }
     // γ from the object's own points: the ring's pixels are platform, which only
@@ -105,7 +110,7 @@ pub fn fit_parallax(
     let score_fitted = mean_score(&interior.with_parallax(model));
     let fitted = flat.with_parallax(model);
     let aligned = starts.iter().map(|&(i, image, pose)| (i, align(&fitted, image, &pose, &local).pose)).collect();
-    ParallaxFit { model, used: starts.len(), given: images.len(), score_flat, score_fitted, aligned }
+    ParallaxFit { model, used: starts.len(), given: images.len(), score_flat, score_fitted, aligned, reference: None }
 }
 
 /// The maximum of the least-squares quadratic a + b·x + c·y + d·x² + e·xy + f·y²

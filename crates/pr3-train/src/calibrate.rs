@@ -67,6 +67,7 @@ pub fn calibrate_parallax(
         started.elapsed().as_secs_f64()
     );
     let mut model = fit.model;
+    let mut reference = None;
     match if offset { scene_heights(dataset)? } else { None } {
         None if !offset => eprintln!("parallax: no offset (switched off)"),
         None => eprintln!(
@@ -94,12 +95,13 @@ pub fn calibrate_parallax(
                         r.platform_parallax
                     );
                     model.offset = r.offset;
+                    reference = Some(r);
                 }
                 None => eprintln!("parallax: no offset (no template cell's height could be fitted)"),
             }
         }
     }
-    Ok((AlignConfig { parallax: model, ..*cfg }, Some(ParallaxFit { model, ..fit })))
+    Ok((AlignConfig { parallax: model, ..*cfg }, Some(ParallaxFit { model, reference, ..fit })))
 }
 
 /// The scene's heights from the data set's `dataset.json`, when it gives all three.
