@@ -108,6 +108,10 @@ pub fn fit_parallax(
     let gamma = quadratic_peak(&samples).filter(|g| g.iter().all(|x| x.abs() <= limit)).unwrap_or(best_sample);
     let model = ParallaxModel { gamma, offset: 0.0 };
     let score_fitted = mean_score(&interior.with_parallax(model));
+    // Aligned once more with the full template, outline ring included, as
+    // inference aligns it: the offset (`crate::fit_reference_offset`) is measured
+    // from these poses. (The interior template's poses of `score_fitted` differ by
+    // enough to move the mug's offset 0.0362 -> 0.0368 and one test image.)
     let fitted = flat.with_parallax(model);
     let aligned = starts.iter().map(|&(i, image, pose)| (i, align(&fitted, image, &pose, &local).pose)).collect();
     ParallaxFit { model, used: starts.len(), given: images.len(), score_flat, score_fitted, aligned, reference: None }

@@ -2,9 +2,10 @@
 //! gradient of the object (see `pr3_align::fit_parallax`).
 
 use crate::TrainError;
+use image::RgbImage;
 use pr3_align::{
-    angle_weight_for, fit_parallax, fit_reference_offset, Anchor, rotation_ambiguity, AlignConfig, ParallaxFit, ParallaxModel,
-    SceneHeights, Template,
+    angle_weight_for, fit_parallax, fit_reference_offset, rotation_ambiguity, AlignConfig, Anchor, ParallaxFit,
+    ParallaxModel, ReferenceFit, SceneHeights, Template,
 };
 use pr3_synth::dataset::read_image;
 use pr3_synth::Dataset;
@@ -66,48 +67,54 @@ pub fn calibrate_parallax(
         fit.score_fitted,
         started.elapsed().as_secs_f64()
     );
-    let mut model = fit.model;
-    let mut reference = None;
-    match if offset { scene_heights(dataset)? } else { None } {
-        None if !offset => eprintln!("parallax: no offset (switched off)"),
-        None => eprintln!(
+    let reference = if offset {
+        fit_offset(dataset, template, &fit, &images)?
+    } else {
+        eprintln!("parallax: no offset (switched off)");
+        None
+    };
+    let model = ParallaxModel { offset: reference.as_ref().map_or(0.0, |r| r.offset), ..fit.model };
+    Ok((AlignConfig { parallax: model, ..*cfg }, Some(ParallaxFit { model, reference, ..fit })))
+}
+
+/// The parallax offset for `fit` from the scene's heights, printed; `None`, and
+/// why, where there is none to fit.
+fn fit_offset(
+    dataset: &Dataset,
+    template: &Template,
+    fit: &ParallaxFit,
+    images: &[RgbImage],
+) -> Result<Option<ReferenceFit>, TrainError> {
+    let Some(heights) = scene_heights(dataset)? else {
+        eprintln!(
             "parallax: no offset (dataset.json gives no camera height, object height and reference point height): \
              off the optical axis a tall object is found displaced outward"
-        ),
-        Some(heights) => {
-            let fitted = template.clone().with_parallax(model);
-            let aligned: Vec<_> = fit.aligned.iter().map(|&(i, pose)| (&images[i], pose)).collect();
-            match fit_reference_offset(&fitted, &aligned, &heights) {
-                Some(r) => {
-                    eprintln!(
-                        "parallax: offset {:.4}, {} ({}/{} template cells fitted, {:.4} to {:.4}; \
-                         object top {:.4}, platform {:.4} from the reference point)",
-                        r.offset,
-                        match r.anchor {
-                            Anchor::Top => "the highest cell at the object's top",
-                            Anchor::Middle => "cells in the middle of platform to top (too few fitted to find the top)",
-                        },
-                        r.cells_used,
-                        r.cells,
-                        r.lowest_cell,
-                        r.highest_cell,
-                        r.top_parallax,
-                        r.platform_parallax
-                    );
-                    model.offset = r.offset;
-                    reference = Some(r);
-                }
-                None => eprintln!("parallax: no offset (no template cell's height could be fitted)"),
-            }
-        }
-    }
-    Ok((AlignConfig { parallax: model, ..*cfg }, Some(ParallaxFit { model, reference, ..fit })))
+        );
+        return Ok(None);
+    };
+    let fitted = template.clone().with_parallax(fit.model);
+    let aligned: Vec<_> = fit.aligned.iter().map(|&(i, pose)| (&images[i], pose)).collect();
+    let Some(r) = fit_reference_offset(&fitted, &aligned, &heights) else {
+        eprintln!("parallax: no offset (no template cell's height could be fitted)");
+        return Ok(None);
+    };
+    let anchor = match r.anchor {
+        Anchor::Top => "the highest cell at the object's top",
+        Anchor::Middle => "cells in the middle of platform to top (too few fitted to find the top)",
+    };
+    eprintln!(
+        "parallax: offset {:.4}, {anchor} ({}/{} template cells fitted, {:.4} to {:.4}; \
+         object top {:.4}, platform {:.4} from the reference point)",
+        r.offset, r.cells_used, r.cells, r.lowest_cell, r.highest_cell, r.top_parallax, r.platform_parallax
+    );
+    Ok(Some(r))
 }
 
 /// The scene's heights from the data set's `dataset.json`, when it gives all three.
 fn scene_heights(dataset: &Dataset) -> Result<Option<SceneHeights>, TrainError> {
     let meta = &dataset.meta;
-    let (Some(camera), Some(object_top_m), Some(reference_m)) = (meta.camera, meta.object_height_m, meta.reference_height_m)
+    let (Some(camera), Some(object_top_m), Some(reference_m)) =
+        (meta.camera, meta.object_height_m, meta.reference_height_m)
     else {
         return Ok(None);
     };
