@@ -221,10 +221,13 @@ fn read_meta(path: &Path) -> Result<DatasetMeta, DatasetError> {
     }
     let object_height_m = file.object.and_then(|o| o.height_m);
     if let Some(h) = object_height_m {
-        if !(h.is_finite() && h > 0.0) || reference_height_m.is_some_and(|r| r > h) {
+        if !(h.is_finite() && h > 0.0) {
+            return Err(DatasetError::invalid(path, format!("object height {h} m must be positive")));
+        }
+        if let Some(r) = reference_height_m.filter(|&r| r > h) {
             return Err(DatasetError::invalid(
                 path,
-                format!("object height {h} m must be positive and not below the reference point"),
+                format!("object height {h} m is below its reference point ({r} m): the object's top must not be"),
             ));
         }
         if let Some(c) = &file.camera {

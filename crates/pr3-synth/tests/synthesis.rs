@@ -142,7 +142,7 @@ fn scene_heights_in_dataset_json_are_read_and_impossible_ones_refused() {
     let dataset = Dataset::load(root).unwrap();
     assert_eq!((dataset.meta.object_height_m, dataset.meta.reference_height_m), (Some(0.1), Some(0.05)));
     std::fs::write(root.join("dataset.json"), meta(0.02)).unwrap();
-    expect_error(root, "not below the reference point", "dataset.json");
+    expect_error(root, "is below its reference point (0.05 m)", "dataset.json");
     std::fs::write(root.join("dataset.json"), meta(1.2)).unwrap();
     expect_error(root, "below the camera", "dataset.json");
 }
