@@ -59,6 +59,49 @@ pub struct AlignConfig {
     /// unlabeled images when the model is trained.
     #[serde(default)]
     pub parallax: ParallaxModel,
+    /// When a pose found is too doubtful to act on (see [`Alignment::doubt`]).
+    #[serde(default)]
+    pub accept: Acceptance,
+}
+
+/// The least an alignment must show for its pose to be acted on.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Acceptance {
+    /// The score at or above which the window search is trusted without the
+    /// whole-image one (`AlignConfig::global_below`'s default): a pose scoring below
+    /// it after both searches has most likely not found the object.
+    pub min_score: f64,
+    /// The least [`Alignment::angle_margin`]: below it the image hardly tells the
+    /// angle found from another (a mug with its handle under an occluder). Set
+    /// above the largest margin among the wrong angles of half the mug's test split
+    /// and checked on the other half (bench/RESULTS.md).
+    pub min_angle_margin: f64,
+}
+
+impl Default for Acceptance {
+    fn default() -> Self {
+        Self { min_score: 0.45, min_angle_margin: 0.02 }
+    }
+}
+
+/// Why a pose is too doubtful to act on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Doubt {
+    /// The template matched nowhere well: the object is probably not in view, or
+    /// mostly hidden.
+    LowScore,
+    /// Another angle at the same place matches nearly as well.
+    AmbiguousAngle,
+}
+
+impl Doubt {
+    /// A snake-case name for reports and CSV columns.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::LowScore => "low_score",
+            Self::AmbiguousAngle => "ambiguous_angle",
+        }
+    }
 }
 
 fn default_centre_weight() -> f64 {
@@ -90,6 +133,7 @@ impl Default for AlignConfig {
             angle_weight: 0.0,
             global_below: default_global_below(),
             parallax: ParallaxModel::default(),
+            accept: Acceptance::default(),
         }
     }
 }
@@ -100,7 +144,27 @@ impl Default for AlignConfig {
 pub struct Alignment {
     pub pose: ImagePose,
     pub score: f64,
+    /// `score` less the best score at the same position with the template turned at
+    /// least `MARGIN_TURN_DEG` away: how clearly the image tells this angle from every
+    /// other one (near 0 or below: it hardly does, as for a mug whose handle is hidden).
+    pub angle_margin: f64,
 }
+
+impl Alignment {
+    /// Why the pose should not be acted on, if it should not.
+    pub fn doubt(&self, accept: &Acceptance) -> Option<Doubt> {
+        if self.score < accept.min_score {
+            Some(Doubt::LowScore)
+        } else if self.angle_margin < accept.min_angle_margin {
+            Some(Doubt::AmbiguousAngle)
+        } else {
+            None
+        }
+    }
+}
+
+/// Angles this close to the one found belong to its own peak, not to a rival.
+const MARGIN_TURN_DEG: f64 = 15.0;
 
 /// A pose in the coordinates of one pyramid level.
 #[derive(Clone, Copy, Debug)]
@@ -128,9 +192,27 @@ pub fn align(template: &Template, image: &RgbImage, prior: &ImagePose, cfg: &Ali
             best = wide;
         }
     }
+    let angle_margin = f64::from(best.score - best_rival(template, pyramid.level(template.finest), &best));
     let scale = f64::from(1u32 << template.finest);
     let pose = ImagePose::new(best.u * scale, best.v * scale, best.theta).rescaled(native, own);
-    Alignment { pose, score: f64::from(best.score) }
+    Alignment { pose, score: f64::from(best.score), angle_margin }
+}
+
+/// The best score at `best`'s position over the angles of the symmetry period at
+/// least `MARGIN_TURN_DEG` from its own, in steps of four times the finest level's
+/// angle step (twice as fine gave nearly the same margins, the same failures under
+/// the acceptance's 0.02, for 3.5 ms more per image), without refining position.
+fn best_rival(template: &Template, plane: &Plane, best: &Candidate) -> f32 {
+    let k = template.finest;
+    let level = template.level(k);
+    let parallax = template.parallax_at(k, best.u, best.v);
+    let period = 360.0 / f64::from(template.symmetry_order);
+    let n = (period / (4.0 * level.angle_step_deg)).ceil() as usize;
+    (0..n)
+        .map(|j| best.theta + j as f64 * period / n as f64)
+        .filter(|&theta| angle_error_deg(theta, best.theta, template.symmetry_order) >= MARGIN_TURN_DEG)
+        .map(|theta| score_continuous(level, plane, best.u, best.v, theta - template.pose.theta_deg, &parallax))
+        .fold(-1.0, f32::max)
 }
 
 fn search(template: &Template, pyramid: &Pyramid, prior: &ImagePose, cfg: &AlignConfig) -> Candidate {

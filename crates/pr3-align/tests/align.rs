@@ -285,3 +285,38 @@ fn a_near_symmetric_view_is_ambiguous_under_rotation_and_gets_angle_weight() {
     assert_eq!((at(0.41), at(0.5), at(0.95)), (0.0, 0.0, 0.25));
     assert!((at(0.7) - 0.125).abs() < 1e-12);
 }
+
+#[test]
+fn the_angle_margin_and_score_say_when_a_pose_is_too_doubtful_to_act_on() {
+    use pr3_align::Doubt;
+    let cfg = AlignConfig::default();
+    let annotated = ImagePose::new(160.0, 120.0, 0.0);
+    let (image, mask) = mug(annotated);
+    let template = Template::new(&image, &mask, annotated, 1, &cfg).unwrap();
+    let truth = ImagePose::new(170.0, 115.0, 64.0);
+    let prior = ImagePose::new(174.0, 112.0, 0.0);
+    let (mut image, _) = mug(truth);
+    let seen = align(&template, &image, &prior, &cfg);
+    assert!(angle_error_deg(seen.pose.theta_deg, truth.theta_deg, 1) < 1.0, "{:?}", seen.pose);
+    assert!(seen.angle_margin > 0.05, "with its handle in view the angle is clear: {seen:?}");
+    assert_eq!(seen.doubt(&cfg.accept), None);
+    // A grey card over the handle: the disc alone looks the same at every angle.
+    let (s, c) = truth.theta_deg.to_radians().sin_cos();
+    for y in 0..H {
+        for x in 0..W {
+            let (du, dv) = (x as f64 + 0.5 - truth.u, y as f64 + 0.5 - truth.v);
+            let (a, b) = (c * du - s * dv, s * du + c * dv);
+            if (29.0..48.0).contains(&a) && b.abs() < 10.0 {
+                image.put_pixel(x, y, Rgb([150, 150, 150]));
+            }
+        }
+    }
+    let hidden = align(&template, &image, &prior, &cfg);
+    assert!(hidden.angle_margin < cfg.accept.min_angle_margin, "handle hidden: {hidden:?}");
+    assert!(hidden.score >= cfg.accept.min_score, "the body itself is found: {hidden:?}");
+    assert_eq!(hidden.doubt(&cfg.accept), Some(Doubt::AmbiguousAngle));
+    // No object at all: nothing scores well anywhere.
+    let empty = RgbImage::from_pixel(W, H, Rgb([90, 100, 120]));
+    let nothing = align(&template, &empty, &prior, &cfg);
+    assert_eq!(nothing.doubt(&cfg.accept), Some(Doubt::LowScore), "{nothing:?}");
+}

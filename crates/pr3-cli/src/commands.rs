@@ -3,10 +3,12 @@
 use crate::{DeviceArg, HeadArg, PresetArg, SynthesisArg};
 use anyhow::{bail, Context, Result};
 use clap::Args;
+use pr3_align::Doubt;
 use pr3_net::Estimator;
+use pr3_types::{PoseErrors, PoseMetrics};
 use pr3_synth::dataset::read_image;
 use pr3_synth::{Dataset, SynthConfig, Synthesizer};
-use pr3_train::{evaluate_test_split, Ablation, TrainConfig};
+use pr3_train::{evaluate_test_split, Ablation, EvalReport, TrainConfig};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -187,6 +189,8 @@ pub fn eval(
             "net_v",
             "net_theta_deg",
             "align_score",
+            "angle_margin",
+            "doubt",
         ])?;
         for (item, est, e) in &report.items {
             let (p, n) = (est.pose, est.network);
@@ -202,6 +206,8 @@ pub fn eval(
                 format!("{:.4}", n.v),
                 format!("{:.4}", n.theta_deg),
                 est.align_score.map(|s| format!("{s:.4}")).unwrap_or_default(),
+                est.angle_margin.map(|s| format!("{s:.4}")).unwrap_or_default(),
+                est.doubt.map(|d| d.as_str().to_owned()).unwrap_or_default(),
             ])?;
         }
         w.flush()?;
@@ -214,8 +220,30 @@ pub fn eval(
             "n={}  APE={:.3} px  AAE={:.3} deg  SR={:.2} %  fps={:.1}  [448x300 scale, threshold 10 px / 10 deg, batch 1]",
             m.n, m.ape, m.aae, m.sr, report.fps
         );
+        print_acceptance(&report, estimator.checkpoint().align.map(|a| a.accept));
     }
     Ok(())
+}
+
+/// How many poses the alignment's acceptance would refuse to act on, and the
+/// metrics of the rest: what a cell that moves only on accepted poses would see.
+fn print_acceptance(report: &EvalReport, accept: Option<pr3_align::Acceptance>) {
+    let Some(accept) = accept else { return };
+    let count = |d: Doubt| report.items.iter().filter(|(_, e, _)| e.doubt == Some(d)).count();
+    let (low, ambiguous) = (count(Doubt::LowScore), count(Doubt::AmbiguousAngle));
+    let accepted: Vec<PoseErrors> = report.items.iter().filter(|(_, e, _)| e.doubt.is_none()).map(|(_, _, x)| *x).collect();
+    let failures_refused = report.items.iter().filter(|(_, e, x)| e.doubt.is_some() && !x.success()).count();
+    print!(
+        "doubtful: {} of {} (score < {:.2}: {low}, angle margin < {:.3}: {ambiguous}; {failures_refused} of them failures)",
+        low + ambiguous,
+        report.items.len(),
+        accept.min_score,
+        accept.min_angle_margin,
+    );
+    match PoseMetrics::aggregate(&accepted) {
+        Some(a) => println!("; the {} accepted: APE={:.3} px  AAE={:.3} deg  SR={:.2} %", a.n, a.ape, a.aae, a.sr),
+        None => println!("; none accepted"),
+    }
 }
 
 pub fn predict(
@@ -231,8 +259,18 @@ pub fn predict(
     let decoded = images.iter().map(|p| read_image(p)).collect::<Result<Vec<_>, _>>()?;
     let mut text = String::from("file,u,v,theta_deg\n");
     for (path, image) in images.iter().zip(&decoded) {
-        let pose = estimator.estimate_one(image).pose;
+        let estimate = estimator.estimate_one(image);
+        let pose = estimate.pose;
         let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        match (estimate.doubt, estimate.align_score, estimate.angle_margin) {
+            (Some(Doubt::LowScore), Some(score), _) => {
+                eprintln!("{}: doubtful pose: alignment score {score:.3}, the object may be out of view or mostly hidden", path.display())
+            }
+            (Some(Doubt::AmbiguousAngle), _, Some(margin)) => {
+                eprintln!("{}: doubtful angle: another angle at the same place matches within {margin:.3}", path.display())
+            }
+            _ => {}
+        }
         if name.contains([',', '"', '\n']) {
             bail!("{}: file name contains a character that CSV would have to quote", path.display());
         }

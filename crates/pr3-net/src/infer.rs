@@ -7,7 +7,7 @@ use crate::decode::decode_maps;
 use crate::preprocess::{frame_for, frames_to_tensor};
 use crate::{NetError, PoseHead, Pr3Net};
 use image::DynamicImage;
-use pr3_align::{align, AlignConfig, Template};
+use pr3_align::{align, AlignConfig, Doubt, Template};
 use pr3_types::ImagePose;
 use std::path::Path;
 use tch::{nn, Device};
@@ -31,6 +31,12 @@ pub struct Estimate {
     pub network: ImagePose,
     /// The template's ZNCC score at `pose` in [-1, 1], when alignment ran.
     pub align_score: Option<f64>,
+    /// How clearly the image tells the angle found from every other one
+    /// (`pr3_align::Alignment::angle_margin`), when alignment ran.
+    pub angle_margin: Option<f64>,
+    /// Why the pose should not be acted on (`pr3_align::Alignment::doubt`), if the
+    /// alignment ran and found it doubtful.
+    pub doubt: Option<Doubt>,
 }
 
 impl Estimator {
@@ -59,10 +65,16 @@ impl Estimator {
     pub fn estimate_one(&self, image: &DynamicImage) -> Estimate {
         let network = self.network_poses(std::slice::from_ref(image))[0];
         match &self.aligner {
-            None => Estimate { pose: network, network, align_score: None },
+            None => Estimate { pose: network, network, align_score: None, angle_margin: None, doubt: None },
             Some((template, cfg)) => {
                 let found = align(template, &image.to_rgb8(), &network, cfg);
-                Estimate { pose: found.pose, network, align_score: Some(found.score) }
+                Estimate {
+                    pose: found.pose,
+                    network,
+                    align_score: Some(found.score),
+                    angle_margin: Some(found.angle_margin),
+                    doubt: found.doubt(&cfg.accept),
+                }
             }
         }
     }
