@@ -7,6 +7,7 @@
 # unlabeled images only), evaluates on test/ with `pr3 eval --json`, predicts every
 # test image with `pr3 predict` and scores that CSV with the independent
 # tools/eval_poses.py, then measures synthesis samples/s and inference GFLOP/s.
+# Also the share of poses the alignment's acceptance calls doubtful (accept.txt).
 # Extra `pr3 train` flags (an ablation, say) come from PR3_TRAIN_FLAGS; outputs go
 # to bench/out/NAME[-TAG]/ (TAG from PR3_BENCH_TAG) and one line per run is
 # appended to bench/out/runs.jsonl.
@@ -33,7 +34,10 @@ for dataset in "$@"; do
     network_json=$("$pr3" eval --model "$out/model" --dataset "$dataset" --json --no-align \
         --details "$out/details-network.csv")
     echo "network alone: $network_json"
-    "$pr3" predict --model "$out/model" --images "$dataset"/test/*.jpg --out "$out/preds.csv"
+    # What a cell that acts only on accepted poses would see (the alignment's
+    # acceptance: score and angle margin), in words.
+    "$pr3" eval --model "$out/model" --dataset "$dataset" | tee "$out/accept.txt"
+    "$pr3" predict --model "$out/model" --images "$dataset"/test/*.jpg --out "$out/preds.csv" 2> "$out/predict-doubts.txt"
     scorer_json=$(python3 "$scorer" "$dataset" "$out/preds.csv" --json)
     echo "independent scorer: $scorer_json"
     "$pr3" bench --dataset "$dataset" --model "$out/model" | tee "$out/bench.txt"
