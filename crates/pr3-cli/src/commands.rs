@@ -220,7 +220,9 @@ pub fn eval(
             "n={}  APE={:.3} px  AAE={:.3} deg  SR={:.2} %  fps={:.1}  [448x300 scale, threshold 10 px / 10 deg, batch 1]",
             m.n, m.ape, m.aae, m.sr, report.fps
         );
-        print_acceptance(&report, estimator.checkpoint().align.map(|a| a.accept));
+        if !no_align {
+            print_acceptance(&report, estimator.checkpoint().align.map(|a| a.accept));
+        }
     }
     Ok(())
 }
