@@ -3,12 +3,12 @@
 use crate::{DeviceArg, HeadArg, PresetArg, SynthesisArg};
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use pr3_align::Doubt;
+use pr3_align::{Acceptance, Doubt};
 use pr3_net::Estimator;
-use pr3_types::{PoseErrors, PoseMetrics};
 use pr3_synth::dataset::read_image;
 use pr3_synth::{Dataset, SynthConfig, Synthesizer};
 use pr3_train::{evaluate_test_split, Ablation, EvalReport, TrainConfig};
+use pr3_types::{PoseErrors, PoseMetrics};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -220,8 +220,9 @@ pub fn eval(
             "n={}  APE={:.3} px  AAE={:.3} deg  SR={:.2} %  fps={:.1}  [448x300 scale, threshold 10 px / 10 deg, batch 1]",
             m.n, m.ape, m.aae, m.sr, report.fps
         );
-        if !no_align {
-            print_acceptance(&report, estimator.checkpoint().align.map(|a| a.accept));
+        // Without the alignment there is nothing to judge a pose by.
+        if let (false, Some(align)) = (no_align, estimator.checkpoint().align) {
+            print_acceptance(&report, &align.accept);
         }
     }
     Ok(())
@@ -229,11 +230,11 @@ pub fn eval(
 
 /// How many poses the alignment's acceptance would refuse to act on, and the
 /// metrics of the rest: what a cell that moves only on accepted poses would see.
-fn print_acceptance(report: &EvalReport, accept: Option<pr3_align::Acceptance>) {
-    let Some(accept) = accept else { return };
+fn print_acceptance(report: &EvalReport, accept: &Acceptance) {
     let count = |d: Doubt| report.items.iter().filter(|(_, e, _)| e.doubt == Some(d)).count();
     let (low, ambiguous) = (count(Doubt::LowScore), count(Doubt::AmbiguousAngle));
-    let accepted: Vec<PoseErrors> = report.items.iter().filter(|(_, e, _)| e.doubt.is_none()).map(|(_, _, x)| *x).collect();
+    let accepted: Vec<PoseErrors> =
+        report.items.iter().filter(|(_, e, _)| e.doubt.is_none()).map(|(_, _, x)| *x).collect();
     let failures_refused = report.items.iter().filter(|(_, e, x)| e.doubt.is_some() && !x.success()).count();
     print!(
         "doubtful: {} of {} (score < {:.2}: {low}, angle margin < {:.3}: {ambiguous}; {failures_refused} of them failures)",
@@ -266,10 +267,16 @@ pub fn predict(
         let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         match (estimate.doubt, estimate.align_score, estimate.angle_margin) {
             (Some(Doubt::LowScore), Some(score), _) => {
-                eprintln!("{}: doubtful pose: alignment score {score:.3}, the object may be out of view or mostly hidden", path.display())
+                eprintln!(
+                    "{}: doubtful pose: alignment score {score:.3}, the object may be out of view or mostly hidden",
+                    path.display()
+                )
             }
             (Some(Doubt::AmbiguousAngle), _, Some(margin)) => {
-                eprintln!("{}: doubtful angle: another angle at the same place matches within {margin:.3}", path.display())
+                eprintln!(
+                    "{}: doubtful angle: another angle at the same place matches within {margin:.3}",
+                    path.display()
+                )
             }
             _ => {}
         }

@@ -110,8 +110,7 @@ fn predict_writes_native_csv_and_refuses_non_images() {
     // In words, a second line says how many poses the acceptance would not act on,
     // and --details names the angle margin and the doubt per image.
     let details = tmp.path().join("details.csv");
-    let (ok, out, err) =
-        pr3(&["eval", "--model", &model, "--dataset", &data, "--details", details.to_str().unwrap()]);
+    let (ok, out, err) = pr3(&["eval", "--model", &model, "--dataset", &data, "--details", details.to_str().unwrap()]);
     assert!(ok, "{err}");
     let second = out.lines().nth(1).unwrap_or_default();
     assert!(second.starts_with("doubtful: ") && second.contains(" of 2 (score < 0.45"), "{out}");
