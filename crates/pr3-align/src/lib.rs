@@ -24,5 +24,5 @@ pub use error::AlignError;
 pub use parallax::{fit_parallax, ParallaxFit};
 pub use pyramid::{Features, Plane, Pyramid};
 pub use reference::{fit_reference_offset, Anchor, ReferenceFit, SceneHeights};
-pub use search::{align, Acceptance, AlignConfig, Alignment, AngleSearch, Doubt};
+pub use search::{align, align_judged, Acceptance, AlignConfig, Alignment, AngleSearch, Doubt};
 pub use template::{ParallaxModel, Template, TemplateLevel, TemplatePoint};

@@ -147,15 +147,17 @@ pub struct Alignment {
     /// `score` less the best score at the same position with the template turned at
     /// least `MARGIN_TURN_DEG` away: how clearly the image tells this angle from every
     /// other one (near 0 or below: it hardly does, as for a mug whose handle is hidden).
-    pub angle_margin: f64,
+    /// Measured by [`align_judged`] only; [`align`] leaves it `None`.
+    pub angle_margin: Option<f64>,
 }
 
 impl Alignment {
-    /// Why the pose should not be acted on, if it should not.
+    /// Why the pose should not be acted on, if it should not (without an angle
+    /// margin, by its score alone).
     pub fn doubt(&self, accept: &Acceptance) -> Option<Doubt> {
         if self.score < accept.min_score {
             Some(Doubt::LowScore)
-        } else if self.angle_margin < accept.min_angle_margin {
+        } else if self.angle_margin.is_some_and(|m| m < accept.min_angle_margin) {
             Some(Doubt::AmbiguousAngle)
         } else {
             None
@@ -179,6 +181,17 @@ struct Candidate {
 /// another size than the template's is resized to it first (the same camera at
 /// another resolution setting), and the result is scaled back.
 pub fn align(template: &Template, image: &RgbImage, prior: &ImagePose, cfg: &AlignConfig) -> Alignment {
+    align_with(template, image, prior, cfg, false)
+}
+
+/// [`align`], and the pose's angle margin measured, so that [`Alignment::doubt`] can
+/// judge its angle too: what inference uses. (The calibrations align many times and
+/// need no margin: it costs a sweep over every angle, 4-7 ms an image.)
+pub fn align_judged(template: &Template, image: &RgbImage, prior: &ImagePose, cfg: &AlignConfig) -> Alignment {
+    align_with(template, image, prior, cfg, true)
+}
+
+fn align_with(template: &Template, image: &RgbImage, prior: &ImagePose, cfg: &AlignConfig, judge: bool) -> Alignment {
     let native = template.native_size;
     let own = image.dimensions();
     let image = resized(image, native);
@@ -192,7 +205,8 @@ pub fn align(template: &Template, image: &RgbImage, prior: &ImagePose, cfg: &Ali
             best = wide;
         }
     }
-    let angle_margin = f64::from(best.score - best_rival(template, pyramid.level(template.finest), &best));
+    let angle_margin =
+        judge.then(|| f64::from(best.score - best_rival(template, pyramid.level(template.finest), &best)));
     let scale = f64::from(1u32 << template.finest);
     let pose = ImagePose::new(best.u * scale, best.v * scale, best.theta).rescaled(native, own);
     Alignment { pose, score: f64::from(best.score), angle_margin }

@@ -288,7 +288,7 @@ fn a_near_symmetric_view_is_ambiguous_under_rotation_and_gets_angle_weight() {
 
 #[test]
 fn the_angle_margin_and_score_say_when_a_pose_is_too_doubtful_to_act_on() {
-    use pr3_align::Doubt;
+    use pr3_align::{align_judged, Doubt};
     let cfg = AlignConfig::default();
     let annotated = ImagePose::new(160.0, 120.0, 0.0);
     let (image, mask) = mug(annotated);
@@ -296,9 +296,9 @@ fn the_angle_margin_and_score_say_when_a_pose_is_too_doubtful_to_act_on() {
     let truth = ImagePose::new(170.0, 115.0, 64.0);
     let prior = ImagePose::new(174.0, 112.0, 0.0);
     let (mut image, _) = mug(truth);
-    let seen = align(&template, &image, &prior, &cfg);
+    let seen = align_judged(&template, &image, &prior, &cfg);
     assert!(angle_error_deg(seen.pose.theta_deg, truth.theta_deg, 1) < 1.0, "{:?}", seen.pose);
-    assert!(seen.angle_margin > 0.05, "with its handle in view the angle is clear: {seen:?}");
+    assert!(seen.angle_margin.is_some_and(|m| m > 0.05), "with its handle in view the angle is clear: {seen:?}");
     assert_eq!(seen.doubt(&cfg.accept), None);
     // A grey card over the handle: the disc alone looks the same at every angle.
     let (s, c) = truth.theta_deg.to_radians().sin_cos();
@@ -311,12 +311,15 @@ fn the_angle_margin_and_score_say_when_a_pose_is_too_doubtful_to_act_on() {
             }
         }
     }
-    let hidden = align(&template, &image, &prior, &cfg);
-    assert!(hidden.angle_margin < cfg.accept.min_angle_margin, "handle hidden: {hidden:?}");
+    let hidden = align_judged(&template, &image, &prior, &cfg);
+    assert!(hidden.angle_margin.is_some_and(|m| m < cfg.accept.min_angle_margin), "handle hidden: {hidden:?}");
     assert!(hidden.score >= cfg.accept.min_score, "the body itself is found: {hidden:?}");
     assert_eq!(hidden.doubt(&cfg.accept), Some(Doubt::AmbiguousAngle));
+    // The plain search measures no margin, so only the score can judge it.
+    let unjudged = align(&template, &image, &prior, &cfg);
+    assert_eq!((unjudged.angle_margin, unjudged.doubt(&cfg.accept)), (None, None));
     // No object at all: nothing scores well anywhere.
     let empty = RgbImage::from_pixel(W, H, Rgb([90, 100, 120]));
-    let nothing = align(&template, &empty, &prior, &cfg);
+    let nothing = align_judged(&template, &empty, &prior, &cfg);
     assert_eq!(nothing.doubt(&cfg.accept), Some(Doubt::LowScore), "{nothing:?}");
 }

@@ -7,7 +7,7 @@ use crate::decode::decode_maps;
 use crate::preprocess::{frame_for, frames_to_tensor};
 use crate::{NetError, PoseHead, Pr3Net};
 use image::DynamicImage;
-use pr3_align::{align, AlignConfig, Doubt, Template};
+use pr3_align::{align_judged, AlignConfig, Doubt, Template};
 use pr3_types::ImagePose;
 use std::path::Path;
 use tch::{nn, Device};
@@ -67,12 +67,12 @@ impl Estimator {
         match &self.aligner {
             None => Estimate { pose: network, network, align_score: None, angle_margin: None, doubt: None },
             Some((template, cfg)) => {
-                let found = align(template, &image.to_rgb8(), &network, cfg);
+                let found = align_judged(template, &image.to_rgb8(), &network, cfg);
                 Estimate {
                     pose: found.pose,
                     network,
                     align_score: Some(found.score),
-                    angle_margin: Some(found.angle_margin),
+                    angle_margin: found.angle_margin,
                     doubt: found.doubt(&cfg.accept),
                 }
             }
