@@ -260,6 +260,7 @@ pub fn predict(
     let estimator = load_estimator(model, device_arg, no_align)?;
     // Read everything first: a bad file fails the command before anything is written.
     let decoded = images.iter().map(|p| read_image(p)).collect::<Result<Vec<_>, _>>()?;
+    let min_margin = estimator.checkpoint().align.map_or(0.0, |a| a.accept.min_angle_margin);
     let mut text = String::from("file,u,v,theta_deg\n");
     for (path, image) in images.iter().zip(&decoded) {
         let estimate = estimator.estimate_one(image);
@@ -274,8 +275,10 @@ pub fn predict(
             }
             (Some(Doubt::AmbiguousAngle), _, Some(margin)) => {
                 eprintln!(
-                    "{}: doubtful angle: another angle at the same place matches within {margin:.3}",
-                    path.display()
+                    "{}: doubtful angle: its score is {margin:+.3} against the best angle 15° or more \
+                     away (at least {:+.3} accepted); the image hardly tells this angle from another",
+                    path.display(),
+                    min_margin
                 )
             }
             _ => {}
