@@ -52,3 +52,12 @@ pub fn rotation_ambiguity(template: &Template, image: &RgbImage, cfg: &AlignConf
 pub fn angle_weight_for(ambiguity: &RotationAmbiguity) -> f64 {
     0.25 * ((ambiguity.score - 0.5) / 0.4).clamp(0.0, 1.0)
 }
+
+/// Whether to decide the angle from the asymmetric part alone
+/// (`AlignConfig::angle_from_asymmetry`): when the view matches itself turned with
+/// a score of 0.7 or more, so that its body hardly tells one angle from another.
+/// Set between the two objects at hand (duck 0.41: its whole outline turns, and
+/// the part alone lost it 3 images; mug 0.91: the part alone gained 4, bench/RESULTS.md).
+pub fn angle_from_asymmetry_for(ambiguity: &RotationAmbiguity) -> bool {
+    ambiguity.score >= 0.7
+}

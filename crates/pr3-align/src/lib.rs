@@ -19,10 +19,10 @@ mod score;
 mod search;
 mod template;
 
-pub use ambiguity::{angle_weight_for, rotation_ambiguity, RotationAmbiguity};
+pub use ambiguity::{angle_from_asymmetry_for, angle_weight_for, rotation_ambiguity, RotationAmbiguity};
 pub use error::AlignError;
 pub use parallax::{fit_parallax, ParallaxFit};
 pub use pyramid::{Features, Plane, Pyramid};
-pub use reference::{fit_reference_offset, Anchor, ReferenceFit, SceneHeights};
+pub use reference::{asymmetric_part_height, fit_reference_offset, Anchor, ReferenceFit, SceneHeights};
 pub use search::{align, align_judged, Acceptance, AlignConfig, Alignment, AngleSearch, Doubt};
 pub use template::{ParallaxModel, Template, TemplateLevel, TemplatePoint};

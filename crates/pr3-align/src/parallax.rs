@@ -97,7 +97,7 @@ pub fn fit_parallax(
     let mut samples = Vec::with_capacity(steps.len() * steps.len());
     for &gy in &steps {
         for &gx in &steps {
-            let model = ParallaxModel { gamma: [gx, gy], offset: 0.0 };
+            let model = ParallaxModel { gamma: [gx, gy], ..ParallaxModel::default() };
             samples.push(([gx, gy], mean_score(&interior.clone().with_parallax(model))));
         }
     }
@@ -106,7 +106,7 @@ pub fn fit_parallax(
     let limit = f64::from(GRID) * grid_step;
     let best_sample = samples.iter().max_by(|a, b| a.1.total_cmp(&b.1)).expect("grid is not empty").0;
     let gamma = quadratic_peak(&samples).filter(|g| g.iter().all(|x| x.abs() <= limit)).unwrap_or(best_sample);
-    let model = ParallaxModel { gamma, offset: 0.0 };
+    let model = ParallaxModel { gamma, ..ParallaxModel::default() };
     let score_fitted = mean_score(&interior.with_parallax(model));
     // Aligned once more with the full template, outline ring included, as
     // inference aligns it: the offset (`crate::fit_reference_offset`) is measured

@@ -45,7 +45,13 @@ impl SceneHeights {
     /// The object's top as a parallax height above the reference point:
     /// (z_top − z_ref) / (H − z_top).
     pub fn top_parallax(&self) -> f64 {
-        (self.object_top_m - self.reference_m) / (self.camera_m - self.object_top_m)
+        self.parallax_of(self.object_top_m)
+    }
+
+    /// A point z metres above the platform as a parallax height above the reference
+    /// point: (z − z_ref) / (H − z).
+    pub fn parallax_of(&self, z_m: f64) -> f64 {
+        (z_m - self.reference_m) / (self.camera_m - z_m)
     }
 
     /// Why these heights describe no real scene, if they do not.
@@ -261,4 +267,33 @@ fn peak(curve: &[f64]) -> Option<f64> {
     let curvature = l - 2.0 * top + r;
     let shift = if curvature < 0.0 { (0.5 * (l - r) / curvature).clamp(-0.5, 0.5) } else { 0.0 };
     Some(best as f64 + shift - f64::from(STEPS))
+}
+
+/// How close (level pixels) a keypoint must come to a point of the asymmetric part
+/// to count as lying on it: about one point spacing.
+const ON_PART_PX: f64 = 1.5;
+
+/// The parallax height of the template's asymmetric part (`Template::asymmetric`,
+/// a mug's handle), from the recipe's keypoints that lie on it: the mean of their
+/// [`SceneHeights::parallax_of`]. `keypoints` are (native pixel position in the
+/// annotated view, height above the platform in metres). The unlabeled images
+/// cannot give it: with the angle free, the score of that small part rises with
+/// its height past the drawing's (measured on the mug, bench/RESULTS.md). `None`
+/// when the template has no such part or no keypoint lies on it.
+pub fn asymmetric_part_height(
+    template: &Template,
+    keypoints: &[([f64; 2], f64)],
+    heights: &SceneHeights,
+) -> Option<f64> {
+    let part = template.asymmetric()?;
+    let scale = 0.5f64.powi(template.finest as i32);
+    let on_part: Vec<f64> = keypoints
+        .iter()
+        .filter(|([u, v], _)| {
+            let (dx, dy) = ((u - template.pose.u) * scale, (v - template.pose.v) * scale);
+            part.points.iter().any(|p| (f64::from(p.dx) - dx).hypot(f64::from(p.dy) - dy) <= ON_PART_PX)
+        })
+        .map(|&(_, z)| heights.parallax_of(z))
+        .collect();
+    (!on_part.is_empty()).then(|| on_part.iter().sum::<f64>() / on_part.len() as f64)
 }

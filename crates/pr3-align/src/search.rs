@@ -1,8 +1,8 @@
 //! Coarse-to-fine pose search.
 
 use crate::pyramid::{resized, Features, Plane, Pyramid};
-use crate::score::{score_continuous, score_lattice, LatticeOffsets};
-use crate::template::{ParallaxModel, Template};
+use crate::score::{score_continuous, score_lattice, LatticeOffsets, Parallax};
+use crate::template::{ParallaxModel, Template, TemplateLevel};
 use image::RgbImage;
 use pr3_types::{angle_error_deg, ImagePose};
 use serde::{Deserialize, Serialize};
@@ -50,6 +50,15 @@ pub struct AlignConfig {
     /// where only the handle tells the angle.
     #[serde(default)]
     pub angle_weight: f64,
+    /// Decide the angle, once the position is found, from the template's asymmetric
+    /// part alone (`Template::asymmetric`: the points where the silhouette leaves
+    /// its circle partly empty, a mug's handle): every angle of the symmetry period
+    /// at the found position, the best refined, then the position refined at that
+    /// angle with the whole template. For a near-symmetric object, whose whole-
+    /// template score is mostly body and the light on it; the angle margin is then
+    /// the part's. An object without such a part is aligned as without it.
+    #[serde(default)]
+    pub angle_from_asymmetry: bool,
     /// When the best pose in the window scores below this, the whole image is
     /// searched as well and the better result kept: the network then most likely
     /// looked at something else (a distractor, a shadow). `None`: the window only.
@@ -76,11 +85,21 @@ pub struct Acceptance {
     /// above the largest margin among the wrong angles of half the mug's test split
     /// and checked on the other half (bench/RESULTS.md).
     pub min_angle_margin: f64,
+    /// The least [`Alignment::part_score`] where the asymmetric part decided the
+    /// angle: below it that part (a mug's handle) is not in view, whatever angle
+    /// scored best. Set between the wrong angles' highest part score (0.06) and the
+    /// right ones' lowest (0.18) on half of the mug's test split (bench/RESULTS.md).
+    #[serde(default = "default_min_part_score")]
+    pub min_part_score: f64,
+}
+
+fn default_min_part_score() -> f64 {
+    0.12
 }
 
 impl Default for Acceptance {
     fn default() -> Self {
-        Self { min_score: 0.45, min_angle_margin: 0.02 }
+        Self { min_score: 0.45, min_angle_margin: 0.02, min_part_score: default_min_part_score() }
     }
 }
 
@@ -90,6 +109,9 @@ pub enum Doubt {
     /// The template matched nowhere well: the object is probably not in view, or
     /// mostly hidden.
     LowScore,
+    /// The part that tells the angle (`AlignConfig::angle_from_asymmetry`: a mug's
+    /// handle) is not seen where the body is: hidden under something, most likely.
+    AnglePartUnseen,
     /// Another angle at the same place matches nearly as well.
     AmbiguousAngle,
 }
@@ -99,6 +121,7 @@ impl Doubt {
     pub fn as_str(self) -> &'static str {
         match self {
             Self::LowScore => "low_score",
+            Self::AnglePartUnseen => "angle_part_unseen",
             Self::AmbiguousAngle => "ambiguous_angle",
         }
     }
@@ -131,6 +154,7 @@ impl Default for AlignConfig {
             sectors: default_sectors(),
             centre_weight: default_centre_weight(),
             angle_weight: 0.0,
+            angle_from_asymmetry: false,
             global_below: default_global_below(),
             parallax: ParallaxModel::default(),
             accept: Acceptance::default(),
@@ -149,6 +173,9 @@ pub struct Alignment {
     /// other one (near 0 or below: it hardly does, as for a mug whose handle is hidden).
     /// Measured by [`align_judged`] only; [`align`] leaves it `None`.
     pub angle_margin: Option<f64>,
+    /// The asymmetric part's own score at the pose, in [0, 1], where it decided the
+    /// angle (`AlignConfig::angle_from_asymmetry`; measured by [`align_judged`]).
+    pub part_score: Option<f64>,
 }
 
 impl Alignment {
@@ -157,6 +184,8 @@ impl Alignment {
     pub fn doubt(&self, accept: &Acceptance) -> Option<Doubt> {
         if self.score < accept.min_score {
             Some(Doubt::LowScore)
+        } else if self.part_score.is_some_and(|s| s < accept.min_part_score) {
+            Some(Doubt::AnglePartUnseen)
         } else if self.angle_margin.is_some_and(|m| m < accept.min_angle_margin) {
             Some(Doubt::AmbiguousAngle)
         } else {
@@ -199,17 +228,79 @@ fn align_with(template: &Template, image: &RgbImage, prior: &ImagePose, cfg: &Al
     let pyramid = Pyramid::new(&image, None, template.features, template.finest, template.coarsest);
     let mut best = search(template, &pyramid, &prior, cfg);
     if cfg.global_below.is_some_and(|threshold| f64::from(best.score) < threshold) {
-        let whole = AlignConfig { search_radius_px: f64::from(native.0.max(native.1)), ..*cfg };
+        // The whole image holds many more look-alikes than the window (occluder
+        // edges, shadows, distractors), and an object hidden enough to fail the
+        // window ranks lower at the coarsest level: twice the candidates (measured:
+        // both mugs and the duck that the whole-image search put at a wrong place
+        // with 8 are found with 16; bench/RESULTS.md).
+        let whole =
+            AlignConfig { search_radius_px: f64::from(native.0.max(native.1)), candidates: 3 * cfg.candidates, ..*cfg };
         let wide = search(template, &pyramid, &prior, &whole);
         if wide.score > best.score {
             best = wide;
         }
     }
-    let angle_margin =
-        judge.then(|| f64::from(best.score - best_rival(template, pyramid.level(template.finest), &best)));
+    let plane = pyramid.level(template.finest);
+    let (best, angle_margin, part_score) = match template.asymmetric().filter(|_| cfg.angle_from_asymmetry) {
+        Some(part) => {
+            let (best, judged) = angle_from_part(template, part, plane, &best);
+            let judged = judge.then_some(judged);
+            (best, judged.map(|j| f64::from(j.margin)), judged.map(|j| f64::from(j.score)))
+        }
+        None => (best, judge.then(|| f64::from(best.score - best_rival(template, plane, &best))), None),
+    };
     let scale = f64::from(1u32 << template.finest);
     let pose = ImagePose::new(best.u * scale, best.v * scale, best.theta).rescaled(native, own);
-    Alignment { pose, score: f64::from(best.score), angle_margin }
+    Alignment { pose, score: f64::from(best.score), angle_margin, part_score }
+}
+
+/// The angle at `best`'s position decided by the asymmetric `part` alone: every
+/// angle of the period in steps of twice the part's angle step, the best refined by
+/// parabola; then the position refined at that angle with the whole template (whose
+/// score the result carries). Also how the part judges it.
+fn angle_from_part(
+    template: &Template,
+    part: &TemplateLevel,
+    plane: &Plane,
+    best: &Candidate,
+) -> (Candidate, PartJudgement) {
+    let k = template.finest;
+    let theta0 = template.pose.theta_deg;
+    let mut parallax = template.parallax_at(k, best.u, best.v);
+    if let Some(offset) = template.parallax.asymmetric_offset {
+        parallax = Parallax { offset: offset as f32, gamma: [0.0; 2], ..parallax };
+    }
+    let part_score = |t: f64| score_continuous(part, plane, best.u, best.v, t - theta0, &parallax);
+    let period = 360.0 / f64::from(template.symmetry_order);
+    let n = (period / (2.0 * part.angle_step_deg)).ceil() as usize;
+    let sweep: Vec<(f64, f32)> = (0..n)
+        .map(|j| {
+            let theta = best.theta + j as f64 * period / n as f64;
+            (theta, part_score(theta))
+        })
+        .collect();
+    let &(theta, score) = sweep.iter().max_by(|a, b| a.1.total_cmp(&b.1)).expect("the sweep has angles");
+    let start = Candidate { theta, score, ..*best };
+    let turned = refine_axes(&start, [0.0, 0.0, part.angle_step_deg], &[2], |_, _, t| part_score(t));
+    let rival = sweep
+        .iter()
+        .filter(|(t, _)| angle_error_deg(*t, turned.theta, template.symmetry_order) >= MARGIN_TURN_DEG)
+        .map(|&(_, s)| s)
+        .fold(-1.0, f32::max);
+    let level = template.level(k);
+    let whole =
+        |u: f64, v: f64, t: f64| score_continuous(level, plane, u, v, t - theta0, &template.parallax_at(k, u, v));
+    let at_angle = Candidate { score: whole(turned.u, turned.v, turned.theta), ..turned };
+    let judged = PartJudgement { score: turned.score, margin: turned.score - rival };
+    (refine_axes(&at_angle, [0.5, 0.5, 0.0], &[0, 1], whole), judged)
+}
+
+/// The asymmetric part's score at the angle it chose, and that score less the
+/// best of its sweep at least `MARGIN_TURN_DEG` away.
+#[derive(Clone, Copy)]
+struct PartJudgement {
+    score: f32,
+    margin: f32,
 }
 
 /// The best score at `best`'s position over the angles of the symmetry period at
@@ -332,18 +423,24 @@ fn refine_lattice(template: &Template, plane: &Plane, k: usize, c: &Candidate, p
     best
 }
 
-/// Sub-pixel, sub-step refinement on the finest level: a parabola through three
-/// scores along each of u, v and θ in turn, with the stencil halved each round.
+/// Sub-pixel, sub-step refinement on the finest level.
 fn refine_continuous(template: &Template, plane: &Plane, k: usize, c: &Candidate) -> Candidate {
     let level = template.level(k);
     let theta0 = template.pose.theta_deg;
     let score =
         |u: f64, v: f64, t: f64| score_continuous(level, plane, u, v, t - theta0, &template.parallax_at(k, u, v));
+    let start = Candidate { score: score(c.u, c.v, c.theta), ..*c };
+    refine_axes(&start, [0.5, 0.5, 0.5 * level.angle_step_deg], &[0, 1, 2], score)
+}
+
+/// A parabola through three scores along each of `axes` (0 = u, 1 = v, 2 = θ) in
+/// turn, from stencil `h`, halved each round; `c.score` must be `score` at `c`.
+fn refine_axes(c: &Candidate, h: [f64; 3], axes: &[usize], score: impl Fn(f64, f64, f64) -> f32) -> Candidate {
     let mut p = [c.u, c.v, c.theta];
-    let mut best = score(p[0], p[1], p[2]);
-    let mut h = [0.5, 0.5, 0.5 * level.angle_step_deg];
+    let mut best = c.score;
+    let mut h = h;
     for _round in 0..3 {
-        for axis in 0..3 {
+        for &axis in axes {
             let at = |d: f64| {
                 let mut q = p;
                 q[axis] += d;

@@ -81,6 +81,8 @@ pub struct Template {
     /// The same levels without the ring points and in one sector, normalised on
     /// their own.
     interior: Vec<TemplateLevel>,
+    /// The finest level's asymmetric part (see [`asymmetric_points`]), if it has one.
+    asymmetric: Option<TemplateLevel>,
 }
 
 /// How high the template's points stand above the reference point, as fractions of
@@ -97,6 +99,12 @@ pub struct ParallaxModel {
     /// appearance stands at the reference point's height.
     #[serde(default)]
     pub offset: f64,
+    /// The height of the asymmetric part (`Template::asymmetric`) as a whole, in
+    /// place of `offset` + γ·o when the angle is decided from that part alone
+    /// (`AlignConfig::angle_from_asymmetry`); from the recipe's keypoints on it
+    /// (`crate::asymmetric_part_height`). `None`: the part follows the model.
+    #[serde(default)]
+    pub asymmetric_offset: Option<f64>,
 }
 
 #[derive(Deserialize)]
@@ -156,6 +164,11 @@ impl Template {
         // For fitting the parallax: one plain correlation over the object's own
         // pixels measures how well its whole shape fits.
         let interior = build(false, 1)?;
+        let asymmetric = asymmetric_points(
+            pyramid.level(finest),
+            (pose.u * 0.5f64.powi(finest as i32), pose.v * 0.5f64.powi(finest as i32)),
+            intensity_weight,
+        );
         Ok(Self {
             pose,
             symmetry_order: symmetry_order.max(1),
@@ -167,6 +180,7 @@ impl Template {
             finest,
             levels,
             interior,
+            asymmetric,
         })
     }
 
@@ -216,6 +230,12 @@ impl Template {
         }
     }
 
+    /// The finest level's points that break the silhouette's rotational symmetry (a
+    /// mug's handle), one sector, if the object has such a part.
+    pub fn asymmetric(&self) -> Option<&TemplateLevel> {
+        self.asymmetric.as_ref()
+    }
+
     /// The points of level `k`.
     pub fn level(&self, k: usize) -> &TemplateLevel {
         &self.levels[k]
@@ -260,8 +280,9 @@ fn angular_change(plane: &Plane, reference: (f64, f64), (x, y): (usize, usize), 
     (0..3).map(|c| f64::from(channel[c] * (plus[c] - minus[c]).abs())).sum()
 }
 
-fn level_points(plane: &Plane, reference: (f64, f64), options: PointOptions) -> Option<TemplateLevel> {
-    let PointOptions { with_ring, intensity_weight, sectors, centre_weight, angle_weight } = options;
+/// The pixels of `plane` inside the template's mask (coverage ≥ 0.95) and, with
+/// `with_ring`, those of the one-pixel ring just outside it (flagged true).
+fn object_and_ring(plane: &Plane, with_ring: bool) -> Vec<(usize, usize, bool)> {
     let (w, h) = (plane.width, plane.height);
     let coverage = |x: usize, y: usize| plane.data[y * w + x][3];
     let in_ring = |x: usize, y: usize| {
@@ -277,7 +298,7 @@ fn level_points(plane: &Plane, reference: (f64, f64), options: PointOptions) -> 
                 })
             })
     };
-    let selected: Vec<(usize, usize, bool)> = (0..h)
+    (0..h)
         .flat_map(|y| (0..w).map(move |x| (x, y)))
         .filter_map(|(x, y)| {
             if coverage(x, y) >= 0.95 {
@@ -288,7 +309,12 @@ fn level_points(plane: &Plane, reference: (f64, f64), options: PointOptions) -> 
                 None
             }
         })
-        .collect();
+        .collect()
+}
+
+fn level_points(plane: &Plane, reference: (f64, f64), options: PointOptions) -> Option<TemplateLevel> {
+    let PointOptions { with_ring, intensity_weight, sectors, centre_weight, angle_weight } = options;
+    let selected = object_and_ring(plane, with_ring);
     if selected.len() < 8 {
         return None;
     }
@@ -327,7 +353,74 @@ fn level_points(plane: &Plane, reference: (f64, f64), options: PointOptions) -> 
             (x, y, ring, ((centre_weight + (1.0 - centre_weight) * r / radius) * turn) as f32)
         })
         .collect();
-    let mut points = Vec::with_capacity(kept.len());
+    normalised_level(plane, reference, &weighted, count, sector_of, intensity_weight, radius)
+}
+
+/// Radii where the silhouette covers at most this share of the circle belong to
+/// the asymmetric part (see [`asymmetric_points`]).
+const ASYMMETRIC_MAX_COVERAGE: f64 = 0.45;
+
+/// The points of `plane` that break the silhouette's rotational symmetry: object
+/// and ring points at radii from the reference point where the mask covers only
+/// part of the circle (a mug's handle, beyond its round body), each weighted by
+/// (1 − coverage)²: the emptier its circle, the more a point there tells the angle.
+/// Pure geometry of the mask, so the light's patterns on the body (a highlight in a
+/// mug) take no part. One sector; `None` for a shape that fills every circle it
+/// reaches (a disc) or leaves fewer than `MIN_SECTOR_POINTS` such points.
+fn asymmetric_points(plane: &Plane, reference: (f64, f64), intensity_weight: f32) -> Option<TemplateLevel> {
+    let radius_of = |x: usize, y: usize| (x as f64 + 0.5 - reference.0).hypot(y as f64 + 0.5 - reference.1);
+    let selected = object_and_ring(plane, true);
+    let reach = selected.iter().map(|&(x, y, _)| radius_of(x, y)).fold(0.0, f64::max) as usize + 1;
+    // Share of each one-pixel annulus that the mask covers.
+    let (mut inside, mut all) = (vec![0u32; reach + 1], vec![0u32; reach + 1]);
+    for y in 0..plane.height {
+        for x in 0..plane.width {
+            let r = radius_of(x, y) as usize;
+            if r <= reach {
+                all[r] += 1;
+                inside[r] += u32::from(plane.data[y * plane.width + x][3] >= 0.5);
+            }
+        }
+    }
+    let coverage = |r: f64| {
+        let r = r as usize;
+        f64::from(inside[r]) / f64::from(all[r].max(1))
+    };
+    let stride = ((selected.len() as f64 / MAX_POINTS as f64).sqrt().ceil() as usize).max(1);
+    let weighted: Vec<(usize, usize, bool, f32)> = selected
+        .into_iter()
+        .filter(|&(x, y, _)| x % stride == 0 && y % stride == 0)
+        .filter_map(|(x, y, ring)| {
+            let c = coverage(radius_of(x, y));
+            (c <= ASYMMETRIC_MAX_COVERAGE).then(|| (x, y, ring, ((1.0 - c) * (1.0 - c)) as f32))
+        })
+        .collect();
+    // The ring points there include the platform around a round body, the same at
+    // every angle: they steady the part's normalisation (without them, measured on
+    // the mug, an occluder's edge passed for the thin handle in 2 more images), but
+    // a part needs points of the object itself.
+    let object = weighted.iter().filter(|p| !p.2).count();
+    if object < 8 || weighted.len() < MIN_SECTOR_POINTS {
+        return None;
+    }
+    let radius = weighted.iter().map(|&(x, y, _, _)| radius_of(x, y)).fold(1.0, f64::max);
+    normalised_level(plane, reference, &weighted, 1, |_, _| 0, intensity_weight, radius)
+}
+
+/// A level from weighted points (x, y, ring, weight) of `plane`: split into `count`
+/// sectors by `sector_of`, each sector's values made zero-mean and unit-norm under
+/// the weights. `None` when no sector has contrast.
+fn normalised_level(
+    plane: &Plane,
+    reference: (f64, f64),
+    weighted: &[(usize, usize, bool, f32)],
+    count: usize,
+    sector_of: impl Fn(usize, usize) -> usize,
+    intensity_weight: f32,
+    radius: f64,
+) -> Option<TemplateLevel> {
+    let w = plane.width;
+    let mut points = Vec::with_capacity(weighted.len());
     let mut slices = Vec::with_capacity(count);
     for s in 0..count {
         let members: Vec<_> = weighted.iter().filter(|&&(x, y, _, _)| sector_of(x, y) == s).copied().collect();

@@ -323,3 +323,119 @@ fn the_angle_margin_and_score_say_when_a_pose_is_too_doubtful_to_act_on() {
     let nothing = align_judged(&template, &empty, &prior, &cfg);
     assert_eq!(nothing.doubt(&cfg.accept), Some(Doubt::LowScore), "{nothing:?}");
 }
+
+/// [`mug`] with its handle in the colour of the body's rim, as a real mug's is,
+/// under a light from `light_deg` (screen angle, counter-clockwise): a highlight on
+/// the body that stays where the light is, whichever way the mug turns, as on a
+/// real mug's glazed inside.
+fn lit_mug(pose: ImagePose, light_deg: f64) -> (RgbImage, GrayImage) {
+    let (mut image, mask) = mug(pose);
+    let (ls, lc) = light_deg.to_radians().sin_cos();
+    for y in 0..H {
+        for x in 0..W {
+            let (du, dv) = (x as f64 + 0.5 - pose.u, y as f64 + 0.5 - pose.v);
+            let r = du.hypot(dv);
+            if r >= 30.0 && mask.get_pixel(x, y).0[0] > 0 {
+                image.put_pixel(x, y, Rgb([140, 150, 40]));
+            } else if r < 30.0 {
+                let toward = ((du * lc - dv * ls) / r.max(1.0)).max(0.0);
+                let lift = 160.0 * toward * r / 30.0;
+                let p = image.get_pixel_mut(x, y);
+                p.0 = p.0.map(|v| (f64::from(v) + lift).min(255.0) as u8);
+            }
+        }
+    }
+    (image, mask)
+}
+
+#[test]
+fn the_asymmetric_part_is_where_the_silhouette_leaves_its_circle_empty() {
+    let cfg = AlignConfig::default();
+    let pose = ImagePose::new(160.0, 120.0, 0.0);
+    let (image, mask) = mug(pose);
+    let template = Template::new(&image, &mask, pose, 1, &cfg).unwrap();
+    let part = template.asymmetric().expect("the handle breaks the disc's symmetry");
+    let scale = f64::from(1u32 << template.finest);
+    let handle = |p: &pr3_align::TemplatePoint| f64::from(p.dx) * scale > 29.0 && (f64::from(p.dy) * scale).abs() < 7.0;
+    let on_handle = part.points.iter().filter(|p| handle(p)).count();
+    assert!(on_handle >= 25, "{on_handle} of the part's {} points on the handle", part.points.len());
+    // Nothing of the disc's inside: only the handle, and the platform around the
+    // disc's edge and the handle, where the silhouette's circle is empty.
+    let inside = part.points.iter().filter(|p| f64::from(p.dx).hypot(f64::from(p.dy)) * scale < 28.0).count();
+    assert_eq!(inside, 0);
+    // A plain disc has none.
+    let disc = GrayImage::from_fn(W, H, |x, y| {
+        image::Luma([if (x as f64 + 0.5 - 160.0).hypot(y as f64 + 0.5 - 120.0) < 30.0 { 255 } else { 0 }])
+    });
+    assert!(Template::new(&image, &disc, pose, 1, &cfg).unwrap().asymmetric().is_none());
+}
+
+#[test]
+fn a_near_symmetric_object_under_another_light_gets_its_angle_from_the_part_that_breaks_the_symmetry() {
+    use pr3_align::{align_judged, Doubt};
+    let annotated = ImagePose::new(160.0, 120.0, 0.0);
+    let (image, mask) = lit_mug(annotated, 200.0);
+    let whole = AlignConfig::default();
+    let by_part = AlignConfig { angle_from_asymmetry: true, ..whole };
+    let template = Template::new(&image, &mask, annotated, 1, &whole).unwrap();
+    let truth = ImagePose::new(173.4, 112.7, 64.0);
+    let prior = ImagePose::new(178.0, 109.0, 0.0);
+    let (image, _) = lit_mug(truth, 320.0);
+    // The highlight turns with the template but not with the mug: the whole
+    // template puts it where the image has it.
+    let misled = align_judged(&template, &image, &prior, &whole);
+    assert!(angle_error_deg(misled.pose.theta_deg, truth.theta_deg, 1) > 10.0, "{misled:?}");
+    let found = align_judged(&template, &image, &prior, &by_part);
+    let pos = (found.pose.u - truth.u).hypot(found.pose.v - truth.v);
+    let ang = angle_error_deg(found.pose.theta_deg, truth.theta_deg, 1);
+    assert!(pos < 0.5 && ang < 1.0, "found {found:?}, truth {truth:?} ({pos:.2} px, {ang:.2} deg)");
+    assert!(found.angle_margin.is_some_and(|m| m > 0.1) && found.doubt(&by_part.accept).is_none(), "{found:?}");
+    assert!(found.part_score.is_some_and(|s| s > 0.7), "the handle in full view: {found:?}");
+    // A grey bar across the view over all but the handle's root (the mugs that the
+    // whole template lost): the root still tells the angle.
+    let covered = |image: &RgbImage, from: f64, colour: Rgb<u8>| {
+        let mut image = image.clone();
+        let (s, c) = truth.theta_deg.to_radians().sin_cos();
+        for y in 0..H {
+            for x in 0..W {
+                let (du, dv) = (x as f64 + 0.5 - truth.u, y as f64 + 0.5 - truth.v);
+                if (from..52.0).contains(&(c * du - s * dv)) {
+                    image.put_pixel(x, y, colour);
+                }
+            }
+        }
+        image
+    };
+    let root = align_judged(&template, &covered(&image, 33.0, Rgb([150, 150, 150])), &prior, &by_part);
+    assert!(angle_error_deg(root.pose.theta_deg, truth.theta_deg, 1) < 2.0, "{root:?}");
+    assert_eq!(root.doubt(&by_part.accept), None, "{root:?}");
+    // The handle gone (platform where it was): a plain disc, which no angle fits
+    // better than another.
+    let hidden = align_judged(&template, &covered(&image, 30.0, Rgb([90, 100, 120])), &prior, &by_part);
+    assert!((hidden.pose.u - truth.u).hypot(hidden.pose.v - truth.v) < 1.0, "the body is still found: {hidden:?}");
+    assert!(hidden.part_score.is_some_and(|s| s < 0.1), "{hidden:?}");
+    assert_eq!(hidden.doubt(&by_part.accept), Some(Doubt::AnglePartUnseen), "{hidden:?}");
+    // The whole template measures no part.
+    assert_eq!(misled.part_score, None);
+}
+
+#[test]
+fn the_asymmetric_part_stands_at_the_height_of_the_keypoints_on_it() {
+    use pr3_align::{asymmetric_part_height, SceneHeights};
+    let cfg = AlignConfig::default();
+    let pose = ImagePose::new(160.0, 120.0, 0.0);
+    let (image, mask) = mug(pose);
+    let template = Template::new(&image, &mask, pose, 1, &cfg).unwrap();
+    let heights = SceneHeights { camera_m: 1.4, object_top_m: 0.1, reference_m: 0.05 };
+    // On the handle (36 px out at 0°) and its end; one on the body, which the part
+    // does not hold, and one beyond the object.
+    let handle = ([196.0, 120.0], 0.08);
+    let end = ([201.0, 120.5], 0.06);
+    let body = ([150.0, 110.0], 0.1);
+    let outside = ([260.0, 60.0], 0.09);
+    let expected = 0.5 * (heights.parallax_of(0.08) + heights.parallax_of(0.06));
+    let found = asymmetric_part_height(&template, &[handle, end, body, outside], &heights).unwrap();
+    assert!((found - expected).abs() < 1e-12, "{found} against {expected}");
+    assert!((heights.parallax_of(0.08) - 0.03 / 1.32).abs() < 1e-12);
+    assert_eq!(asymmetric_part_height(&template, &[body, outside], &heights), None);
+}

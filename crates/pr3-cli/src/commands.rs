@@ -48,6 +48,12 @@ pub struct TrainArgs {
     /// annotated view matches itself turned (0 for the duck, 0.25 for the mug).
     #[arg(long, value_name = "W")]
     angle_weight: Option<f64>,
+    /// Template alignment: decide the angle from the part of the view that breaks
+    /// its silhouette's rotational symmetry (a mug's handle) rather than from the
+    /// whole view. Default (quick): on where the view matches itself turned with a
+    /// score of 0.7 or more (off for the duck, on for the mug). true/false, on/off.
+    #[arg(long, value_parser = clap::builder::BoolishValueParser::new())]
+    angle_from_part: Option<bool>,
     /// Override the preset's pose head.
     #[arg(long, value_enum)]
     head: Option<HeadArg>,
@@ -114,6 +120,12 @@ pub fn train(args: TrainArgs) -> Result<()> {
         };
         align.angle_weight = w;
         cfg.auto_angle_weight = false;
+    }
+    if let Some(on) = args.angle_from_part {
+        if cfg.align.is_none() {
+            bail!("--angle-from-part sets the template alignment, which this configuration does not use (--no-align or the paper preset)");
+        }
+        cfg.angle_from_part = Some(on);
     }
     cfg.epochs = args.epochs.unwrap_or(cfg.epochs);
     cfg.finetune_epochs = args.finetune_epochs.unwrap_or(cfg.finetune_epochs);
@@ -190,6 +202,7 @@ pub fn eval(
             "net_theta_deg",
             "align_score",
             "angle_margin",
+            "part_score",
             "doubt",
         ])?;
         for (item, est, e) in &report.items {
@@ -207,6 +220,7 @@ pub fn eval(
                 format!("{:.4}", n.theta_deg),
                 est.align_score.map(|s| format!("{s:.4}")).unwrap_or_default(),
                 est.angle_margin.map(|s| format!("{s:.4}")).unwrap_or_default(),
+                est.part_score.map(|s| format!("{s:.4}")).unwrap_or_default(),
                 est.doubt.map(|d| d.as_str().to_owned()).unwrap_or_default(),
             ])?;
         }
@@ -232,13 +246,20 @@ pub fn eval(
 /// metrics of the rest: what a cell that moves only on accepted poses would see.
 fn print_acceptance(report: &EvalReport, accept: &Acceptance) {
     let count = |d: Doubt| report.items.iter().filter(|(_, e, _)| e.doubt == Some(d)).count();
-    let (low, ambiguous) = (count(Doubt::LowScore), count(Doubt::AmbiguousAngle));
+    let (low, unseen, ambiguous) =
+        (count(Doubt::LowScore), count(Doubt::AnglePartUnseen), count(Doubt::AmbiguousAngle));
     let accepted: Vec<PoseErrors> =
         report.items.iter().filter(|(_, e, _)| e.doubt.is_none()).map(|(_, _, x)| *x).collect();
     let failures_refused = report.items.iter().filter(|(_, e, x)| e.doubt.is_some() && !x.success()).count();
+    // The part's line only where a part decided the angle.
+    let part = if report.items.iter().any(|(_, e, _)| e.part_score.is_some()) {
+        format!(", angle part's score < {:.2}: {unseen}", accept.min_part_score)
+    } else {
+        String::new()
+    };
     print!(
-        "doubtful: {} of {} (score < {:.2}: {low}, angle margin < {:.3}: {ambiguous}; {failures_refused} of them failures)",
-        low + ambiguous,
+        "doubtful: {} of {} (score < {:.2}: {low}{part}, angle margin < {:.3}: {ambiguous}; {failures_refused} of them failures)",
+        low + unseen + ambiguous,
         report.items.len(),
         accept.min_score,
         accept.min_angle_margin,
@@ -260,7 +281,8 @@ pub fn predict(
     let estimator = load_estimator(model, device_arg, no_align)?;
     // Read everything first: a bad file fails the command before anything is written.
     let decoded = images.iter().map(|p| read_image(p)).collect::<Result<Vec<_>, _>>()?;
-    let min_margin = estimator.checkpoint().align.map_or(0.0, |a| a.accept.min_angle_margin);
+    let accept = estimator.checkpoint().align.map(|a| a.accept).unwrap_or_default();
+    let (min_margin, min_part_score) = (accept.min_angle_margin, accept.min_part_score);
     let mut text = String::from("file,u,v,theta_deg\n");
     for (path, image) in images.iter().zip(&decoded) {
         let estimate = estimator.estimate_one(image);
@@ -271,6 +293,15 @@ pub fn predict(
                 eprintln!(
                     "{}: doubtful pose: alignment score {score:.3}, the object may be out of view or mostly hidden",
                     path.display()
+                )
+            }
+            (Some(Doubt::AnglePartUnseen), _, _) => {
+                eprintln!(
+                    "{}: doubtful angle: the part that tells the angle scores {:.3} (at least {:.3} accepted); \
+                     it is most likely hidden",
+                    path.display(),
+                    estimate.part_score.unwrap_or_default(),
+                    min_part_score
                 )
             }
             (Some(Doubt::AmbiguousAngle), _, Some(margin)) => {

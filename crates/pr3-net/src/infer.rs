@@ -34,6 +34,9 @@ pub struct Estimate {
     /// How clearly the image tells the angle found from every other one
     /// (`pr3_align::Alignment::angle_margin`), when alignment ran.
     pub angle_margin: Option<f64>,
+    /// The score of the part that decided the angle, where one did
+    /// (`pr3_align::Alignment::part_score`).
+    pub part_score: Option<f64>,
     /// Why the pose should not be acted on (`pr3_align::Alignment::doubt`), if the
     /// alignment ran and found it doubtful.
     pub doubt: Option<Doubt>,
@@ -65,7 +68,14 @@ impl Estimator {
     pub fn estimate_one(&self, image: &DynamicImage) -> Estimate {
         let network = self.network_poses(std::slice::from_ref(image))[0];
         match &self.aligner {
-            None => Estimate { pose: network, network, align_score: None, angle_margin: None, doubt: None },
+            None => Estimate {
+                pose: network,
+                network,
+                align_score: None,
+                angle_margin: None,
+                part_score: None,
+                doubt: None,
+            },
             Some((template, cfg)) => {
                 let found = align_judged(template, &image.to_rgb8(), &network, cfg);
                 Estimate {
@@ -73,6 +83,7 @@ impl Estimator {
                     network,
                     align_score: Some(found.score),
                     angle_margin: found.angle_margin,
+                    part_score: found.part_score,
                     doubt: found.doubt(&cfg.accept),
                 }
             }

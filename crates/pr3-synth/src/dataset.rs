@@ -17,6 +17,9 @@ pub struct DatasetMeta {
     /// Rotational symmetry order k (1 = none).
     pub symmetry_order: u32,
     pub keypoint_names: Vec<String>,
+    /// Each keypoint's height above the platform (m), where the file gives its
+    /// object-frame position (`keypoints[].object_frame_m`, z up from the platform).
+    pub keypoint_heights_m: Vec<Option<f64>>,
     /// The camera the images were taken with, when the file says.
     pub camera: Option<DatasetCamera>,
     /// Height of the object's reference point above the platform (m), when the
@@ -63,6 +66,7 @@ struct MetaConventions {
 #[derive(Deserialize)]
 struct MetaKeypoint {
     name: String,
+    object_frame_m: Option<[f64; 3]>,
 }
 
 /// The label of the annotated image.
@@ -189,6 +193,7 @@ fn read_meta(path: &Path) -> Result<DatasetMeta, DatasetError> {
             name: fallback().unwrap_or_default(),
             symmetry_order: 1,
             keypoint_names: vec![],
+            keypoint_heights_m: vec![],
             camera: None,
             reference_height_m: None,
             object_height_m: None,
@@ -239,10 +244,21 @@ fn read_meta(path: &Path) -> Result<DatasetMeta, DatasetError> {
             }
         }
     }
+    let keypoint_heights_m: Vec<Option<f64>> = file.keypoints.iter().map(|k| k.object_frame_m.map(|p| p[2])).collect();
+    for (k, z) in file.keypoints.iter().zip(&keypoint_heights_m) {
+        let top = object_height_m.unwrap_or(f64::INFINITY);
+        if let Some(z) = z.filter(|z| !(z.is_finite() && (0.0..=top).contains(z))) {
+            return Err(DatasetError::invalid(
+                path,
+                format!("keypoint {:?} stands {z} m above the platform: it must lie between the platform and the object's top ({top} m)", k.name),
+            ));
+        }
+    }
     Ok(DatasetMeta {
         name: file.name.or_else(fallback).unwrap_or_default(),
         symmetry_order,
         keypoint_names: file.keypoints.into_iter().map(|k| k.name).collect(),
+        keypoint_heights_m,
         camera: file.camera,
         reference_height_m,
         object_height_m,

@@ -129,18 +129,23 @@ fn scene_heights_in_dataset_json_are_read_and_impossible_ones_refused() {
     let dir = tempfile::tempdir().unwrap();
     toy::write_toy_dataset(dir.path(), 1, 1, 1).unwrap();
     let root = dir.path();
-    let meta = |object_height: f64| {
+    let meta_with = |object_height: f64, keypoint_z: f64| {
         serde_json::json!({
             "symmetry_order": 1,
+            "keypoints": [{"name": "tip", "object_frame_m": [0.03, 0.0, keypoint_z]}, {"name": "unplaced"}],
             "camera": {"fx": 500.0, "fy": 500.0, "cx": 48.0, "cy": 32.0, "nominal_height_above_platform_m": 1.0},
             "conventions": {"reference_point_object_frame_m": [0.0, 0.0, 0.05]},
             "object": {"height_m": object_height},
         })
         .to_string()
     };
+    let meta = |object_height: f64| meta_with(object_height, 0.01);
     std::fs::write(root.join("dataset.json"), meta(0.1)).unwrap();
     let dataset = Dataset::load(root).unwrap();
     assert_eq!((dataset.meta.object_height_m, dataset.meta.reference_height_m), (Some(0.1), Some(0.05)));
+    assert_eq!(dataset.meta.keypoint_heights_m, vec![Some(0.01), None]);
+    std::fs::write(root.join("dataset.json"), meta_with(0.1, 0.15)).unwrap();
+    expect_error(root, "keypoint \"tip\" stands 0.15 m above the platform", "dataset.json");
     std::fs::write(root.join("dataset.json"), meta(0.02)).unwrap();
     expect_error(root, "is below its reference point (0.05 m)", "dataset.json");
     std::fs::write(root.join("dataset.json"), meta(1.2)).unwrap();

@@ -4,8 +4,8 @@
 use crate::TrainError;
 use image::RgbImage;
 use pr3_align::{
-    angle_weight_for, fit_parallax, fit_reference_offset, rotation_ambiguity, AlignConfig, Anchor, ParallaxFit,
-    ParallaxModel, ReferenceFit, SceneHeights, Template,
+    angle_from_asymmetry_for, angle_weight_for, asymmetric_part_height, fit_parallax, fit_reference_offset,
+    rotation_ambiguity, AlignConfig, Anchor, ParallaxFit, ParallaxModel, ReferenceFit, SceneHeights, Template,
 };
 use pr3_synth::dataset::read_image;
 use pr3_synth::Dataset;
@@ -19,18 +19,38 @@ pub fn template_for(dataset: &Dataset, cfg: &AlignConfig) -> Result<Template, Tr
         .map_err(|what| TrainError::Invalid(format!("{}: {what}", dataset.root.join("annotated/mask.png").display())))
 }
 
-/// `cfg` with its angle weight set from how nearly the annotated view matches itself
-/// turned (`pr3_align::angle_weight_for`); prints what it found.
-pub fn auto_angle_weight(dataset: &Dataset, cfg: &AlignConfig) -> Result<AlignConfig, TrainError> {
-    let plain = AlignConfig { angle_weight: 0.0, parallax: ParallaxModel::default(), ..*cfg };
+/// `cfg` with what depends on how nearly the annotated view matches itself turned
+/// (`pr3_align::rotation_ambiguity`): with `auto_weight` its angle weight
+/// (`pr3_align::angle_weight_for`), and whether the asymmetric part decides the
+/// angle (`pr3_align::angle_from_asymmetry_for`) unless `part` says; prints what it
+/// found.
+pub fn view_dependent_alignment(
+    dataset: &Dataset,
+    cfg: &AlignConfig,
+    auto_weight: bool,
+    part: Option<bool>,
+) -> Result<AlignConfig, TrainError> {
+    if let (false, Some(angle_from_asymmetry)) = (auto_weight, part) {
+        return Ok(AlignConfig { angle_from_asymmetry, ..*cfg });
+    }
+    let plain =
+        AlignConfig { angle_weight: 0.0, angle_from_asymmetry: false, parallax: ParallaxModel::default(), ..*cfg };
     let template = template_for(dataset, &plain)?;
     let ambiguity = rotation_ambiguity(&template, &dataset.image.to_rgb8(), &plain);
-    let angle_weight = angle_weight_for(&ambiguity);
+    let angle_weight = if auto_weight { angle_weight_for(&ambiguity) } else { cfg.angle_weight };
+    let angle_from_asymmetry = part.unwrap_or_else(|| angle_from_asymmetry_for(&ambiguity));
+    let has_part = template.asymmetric().is_some();
     eprintln!(
-        "alignment: the annotated view matches itself turned {:.0}° with ZNCC {:.3}: angle weight {angle_weight:.3}",
-        ambiguity.angle_off_deg, ambiguity.score
+        "alignment: the annotated view matches itself turned {:.0}° with ZNCC {:.3}: angle weight {angle_weight:.3}{}",
+        ambiguity.angle_off_deg,
+        ambiguity.score,
+        match (angle_from_asymmetry, has_part) {
+            (true, true) => ", the angle decided by the part that breaks its symmetry",
+            (true, false) => ", but no part breaks its silhouette's symmetry: the angle from the whole view",
+            (false, _) => "",
+        }
     );
-    Ok(AlignConfig { angle_weight, ..*cfg })
+    Ok(AlignConfig { angle_weight, angle_from_asymmetry, ..*cfg })
 }
 
 /// Fits the parallax on up to `max_images` unlabeled images, spread over the set,
@@ -43,6 +63,10 @@ pub fn calibrate_parallax(
     max_images: usize,
     offset: bool,
 ) -> Result<(AlignConfig, Option<ParallaxFit>), TrainError> {
+    let cfg = &AlignConfig {
+        parallax: ParallaxModel { asymmetric_offset: part_height(dataset, template, cfg)?, ..cfg.parallax },
+        ..*cfg
+    };
     let paths = &dataset.unlabeled;
     if paths.is_empty() || max_images == 0 {
         return Ok((*cfg, None));
@@ -73,7 +97,11 @@ pub fn calibrate_parallax(
         eprintln!("parallax: no offset (switched off)");
         None
     };
-    let model = ParallaxModel { offset: reference.as_ref().map_or(0.0, |r| r.offset), ..fit.model };
+    let model = ParallaxModel {
+        offset: reference.as_ref().map_or(0.0, |r| r.offset),
+        asymmetric_offset: cfg.parallax.asymmetric_offset,
+        ..fit.model
+    };
     Ok((AlignConfig { parallax: model, ..*cfg }, Some(ParallaxFit { model, reference, ..fit })))
 }
 
@@ -108,6 +136,35 @@ fn fit_offset(
         r.offset, r.cells_used, r.cells, r.lowest_cell, r.highest_cell, r.top_parallax, r.platform_parallax
     );
     Ok(Some(r))
+}
+
+/// Where the alignment decides the angle from the template's asymmetric part: that
+/// part's parallax height from the annotated keypoints on it and their heights in
+/// dataset.json (`pr3_align::asymmetric_part_height`), printed; `None`, and why,
+/// where there is none.
+fn part_height(dataset: &Dataset, template: &Template, cfg: &AlignConfig) -> Result<Option<f64>, TrainError> {
+    if !cfg.angle_from_asymmetry {
+        return Ok(None);
+    }
+    let Some(heights) = scene_heights(dataset)? else {
+        eprintln!("alignment: the asymmetric part follows the parallax model (dataset.json gives no scene heights)");
+        return Ok(None);
+    };
+    let keypoints: Vec<([f64; 2], f64)> = dataset
+        .label
+        .keypoints
+        .iter()
+        .zip(&dataset.meta.keypoint_heights_m)
+        .filter_map(|(&uv, z)| z.map(|z| (uv, z)))
+        .collect();
+    let height = asymmetric_part_height(template, &keypoints, &heights);
+    match height {
+        Some(h) => eprintln!("alignment: the angle from the asymmetric part, its parallax height {h:.4} from the keypoints on it"),
+        None => eprintln!(
+            "alignment: the angle from the asymmetric part, which follows the parallax model (no keypoint with a height in dataset.json lies on it)"
+        ),
+    }
+    Ok(height)
 }
 
 /// The scene's heights from the data set's `dataset.json`, when it gives all three.

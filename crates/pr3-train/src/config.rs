@@ -76,6 +76,11 @@ pub struct TrainConfig {
     /// ambiguity (`pr3_align::angle_weight_for`) rather than keep `align`'s.
     #[serde(default)]
     pub auto_angle_weight: bool,
+    /// Whether the alignment decides the angle from the template's asymmetric part
+    /// (`pr3_align::AlignConfig::angle_from_asymmetry`); `None`: from the annotated
+    /// view's rotational ambiguity (`pr3_align::angle_from_asymmetry_for`).
+    #[serde(default)]
+    pub angle_from_part: Option<bool>,
     pub seed: u64,
     /// Synthesis worker threads.
     pub workers: usize,
@@ -169,6 +174,7 @@ impl TrainConfig {
             parallax_images: 40,
             reference_offset: true,
             auto_angle_weight: true,
+            angle_from_part: None,
             seed,
             workers: 1,
         }
@@ -208,6 +214,7 @@ impl TrainConfig {
             parallax_images: 0,
             reference_offset: false,
             auto_angle_weight: false,
+            angle_from_part: None,
             seed,
             workers: 2,
         }

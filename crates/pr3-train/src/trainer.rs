@@ -2,7 +2,7 @@
 //! the atomic write of the model folder.
 
 use crate::batch::Batch;
-use crate::calibrate::{auto_angle_weight, calibrate_parallax, template_for};
+use crate::calibrate::{calibrate_parallax, template_for, view_dependent_alignment};
 use crate::config::TrainConfig;
 use crate::finetune::{finetune, load_unlabeled};
 use crate::progress::EpochProgress;
@@ -113,8 +113,8 @@ pub fn train(dataset: &Dataset, cfg: &TrainConfig, device: Device, out: &Path) -
     let net_cfg = net_config_for(cfg, &synth, dataset.meta.symmetry_order)?;
     // Built before training so that a view that cannot be aligned fails at once.
     let align_cfg = match &cfg.align {
-        Some(a) if cfg.auto_angle_weight => Some(auto_angle_weight(dataset, a)?),
-        other => *other,
+        Some(a) => Some(view_dependent_alignment(dataset, a, cfg.auto_angle_weight, cfg.angle_from_part)?),
+        None => None,
     };
     let template = align_cfg.as_ref().map(|a| template_for(dataset, a)).transpose()?;
     // Fail on unreadable unlabeled images now, not after the supervised stage.
