@@ -13,6 +13,7 @@
 mod ambiguity;
 mod error;
 mod parallax;
+mod part;
 mod pyramid;
 mod reference;
 mod score;

@@ -160,16 +160,38 @@ pub(crate) fn score_continuous(
     delta_deg: f64,
     parallax: &Parallax,
 ) -> f32 {
-    let (s, c) = delta_deg.to_radians().sin_cos();
-    let (s, c, u, v) = (s as f32, c as f32, u as f32, v as f32);
+    let place = Placement::new(u, v, delta_deg, parallax);
     combine(level, |range| {
         let mut sums = Sums::default();
         for p in &level.points[range] {
-            let (px, py) = parallax.displacement(p);
-            let x = u + c * p.dx + s * p.dy + px;
-            let y = v - s * p.dx + c * p.dy + py;
-            sums.add(p, &plane.bilinear(x, y));
+            sums.add(p, &place.sample(plane, p));
         }
         sums
     })
+}
+
+/// The template placed with its reference point at continuous level coordinates
+/// (u, v), turned by `delta_deg` and displaced by the parallax.
+pub(crate) struct Placement<'a> {
+    u: f32,
+    v: f32,
+    sin: f32,
+    cos: f32,
+    parallax: &'a Parallax,
+}
+
+impl<'a> Placement<'a> {
+    pub(crate) fn new(u: f64, v: f64, delta_deg: f64, parallax: &'a Parallax) -> Self {
+        let (s, c) = delta_deg.to_radians().sin_cos();
+        Self { u: u as f32, v: v as f32, sin: s as f32, cos: c as f32, parallax }
+    }
+
+    /// The plane's features under point `p`, bilinear.
+    #[inline]
+    pub(crate) fn sample(&self, plane: &Plane, p: &TemplatePoint) -> [f32; 4] {
+        let (px, py) = self.parallax.displacement(p);
+        let x = self.u + self.cos * p.dx + self.sin * p.dy + px;
+        let y = self.v - self.sin * p.dx + self.cos * p.dy + py;
+        plane.bilinear(x, y)
+    }
 }

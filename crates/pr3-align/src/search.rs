@@ -1,8 +1,9 @@
 //! Coarse-to-fine pose search.
 
+use crate::part::angle_from_part;
 use crate::pyramid::{resized, Features, Plane, Pyramid};
-use crate::score::{score_continuous, score_lattice, LatticeOffsets, Parallax};
-use crate::template::{ParallaxModel, Template, TemplateLevel};
+use crate::score::{score_continuous, score_lattice, LatticeOffsets};
+use crate::template::{ParallaxModel, Template};
 use image::RgbImage;
 use pr3_types::{angle_error_deg, ImagePose};
 use serde::{Deserialize, Serialize};
@@ -195,15 +196,15 @@ impl Alignment {
 }
 
 /// Angles this close to the one found belong to its own peak, not to a rival.
-const MARGIN_TURN_DEG: f64 = 15.0;
+pub(crate) const MARGIN_TURN_DEG: f64 = 15.0;
 
 /// A pose in the coordinates of one pyramid level.
 #[derive(Clone, Copy, Debug)]
-struct Candidate {
-    u: f64,
-    v: f64,
-    theta: f64,
-    score: f32,
+pub(crate) struct Candidate {
+    pub(crate) u: f64,
+    pub(crate) v: f64,
+    pub(crate) theta: f64,
+    pub(crate) score: f32,
 }
 
 /// Aligns `template` in `image` near `prior` (native pixels of `image`). An image of
@@ -243,7 +244,7 @@ fn align_with(template: &Template, image: &RgbImage, prior: &ImagePose, cfg: &Al
     let plane = pyramid.level(template.finest);
     let (best, angle_margin, part_score) = match template.asymmetric().filter(|_| cfg.angle_from_asymmetry) {
         Some(part) => {
-            let (best, judged) = angle_from_part(template, part, plane, &best);
+            let (best, judged) = angle_from_part(template, part, plane, &best, cfg.accept.min_part_score as f32);
             let judged = judge.then_some(judged);
             (best, judged.map(|j| f64::from(j.margin)), judged.map(|j| f64::from(j.score)))
         }
@@ -252,55 +253,6 @@ fn align_with(template: &Template, image: &RgbImage, prior: &ImagePose, cfg: &Al
     let scale = f64::from(1u32 << template.finest);
     let pose = ImagePose::new(best.u * scale, best.v * scale, best.theta).rescaled(native, own);
     Alignment { pose, score: f64::from(best.score), angle_margin, part_score }
-}
-
-/// The angle at `best`'s position decided by the asymmetric `part` alone: every
-/// angle of the period in steps of twice the part's angle step, the best refined by
-/// parabola; then the position refined at that angle with the whole template (whose
-/// score the result carries). Also how the part judges it.
-fn angle_from_part(
-    template: &Template,
-    part: &TemplateLevel,
-    plane: &Plane,
-    best: &Candidate,
-) -> (Candidate, PartJudgement) {
-    let k = template.finest;
-    let theta0 = template.pose.theta_deg;
-    let mut parallax = template.parallax_at(k, best.u, best.v);
-    if let Some(offset) = template.parallax.asymmetric_offset {
-        parallax = Parallax { offset: offset as f32, gamma: [0.0; 2], ..parallax };
-    }
-    let part_score = |t: f64| score_continuous(part, plane, best.u, best.v, t - theta0, &parallax);
-    let period = 360.0 / f64::from(template.symmetry_order);
-    let n = (period / (2.0 * part.angle_step_deg)).ceil() as usize;
-    let sweep: Vec<(f64, f32)> = (0..n)
-        .map(|j| {
-            let theta = best.theta + j as f64 * period / n as f64;
-            (theta, part_score(theta))
-        })
-        .collect();
-    let &(theta, score) = sweep.iter().max_by(|a, b| a.1.total_cmp(&b.1)).expect("the sweep has angles");
-    let start = Candidate { theta, score, ..*best };
-    let turned = refine_axes(&start, [0.0, 0.0, part.angle_step_deg], &[2], |_, _, t| part_score(t));
-    let rival = sweep
-        .iter()
-        .filter(|(t, _)| angle_error_deg(*t, turned.theta, template.symmetry_order) >= MARGIN_TURN_DEG)
-        .map(|&(_, s)| s)
-        .fold(-1.0, f32::max);
-    let level = template.level(k);
-    let whole =
-        |u: f64, v: f64, t: f64| score_continuous(level, plane, u, v, t - theta0, &template.parallax_at(k, u, v));
-    let at_angle = Candidate { score: whole(turned.u, turned.v, turned.theta), ..turned };
-    let judged = PartJudgement { score: turned.score, margin: turned.score - rival };
-    (refine_axes(&at_angle, [0.5, 0.5, 0.0], &[0, 1], whole), judged)
-}
-
-/// The asymmetric part's score at the angle it chose, and that score less the
-/// best of its sweep at least `MARGIN_TURN_DEG` away.
-#[derive(Clone, Copy)]
-struct PartJudgement {
-    score: f32,
-    margin: f32,
 }
 
 /// The best score at `best`'s position over the angles of the symmetry period at
@@ -435,7 +387,12 @@ fn refine_continuous(template: &Template, plane: &Plane, k: usize, c: &Candidate
 
 /// A parabola through three scores along each of `axes` (0 = u, 1 = v, 2 = θ) in
 /// turn, from stencil `h`, halved each round; `c.score` must be `score` at `c`.
-fn refine_axes(c: &Candidate, h: [f64; 3], axes: &[usize], score: impl Fn(f64, f64, f64) -> f32) -> Candidate {
+pub(crate) fn refine_axes(
+    c: &Candidate,
+    h: [f64; 3],
+    axes: &[usize],
+    score: impl Fn(f64, f64, f64) -> f32,
+) -> Candidate {
     let mut p = [c.u, c.v, c.theta];
     let mut best = c.score;
     let mut h = h;

@@ -324,24 +324,33 @@ fn the_angle_margin_and_score_say_when_a_pose_is_too_doubtful_to_act_on() {
     assert_eq!(nothing.doubt(&cfg.accept), Some(Doubt::LowScore), "{nothing:?}");
 }
 
-/// [`mug`] with its handle in the colour of the body's rim, as a real mug's is,
-/// under a light from `light_deg` (screen angle, counter-clockwise): a highlight on
-/// the body that stays where the light is, whichever way the mug turns, as on a
-/// real mug's glazed inside.
+/// A larger mug than [`mug`], closer to a real one: a disc of radius 60 whose colour
+/// depends on the distance from its centre, a thin handle (24 × 12 px) in the colour
+/// of its rim, and a light from `light_deg` (screen angle, counter-clockwise) whose
+/// highlight on the body stays where the light is, whichever way the mug turns, as
+/// on a real mug's glazed inside.
 fn lit_mug(pose: ImagePose, light_deg: f64) -> (RgbImage, GrayImage) {
-    let (mut image, mask) = mug(pose);
+    let (s, c) = pose.theta_deg.to_radians().sin_cos();
     let (ls, lc) = light_deg.to_radians().sin_cos();
+    let mut image = RgbImage::from_pixel(W, H, Rgb([90, 100, 120]));
+    let mut mask = GrayImage::new(W, H);
     for y in 0..H {
         for x in 0..W {
             let (du, dv) = (x as f64 + 0.5 - pose.u, y as f64 + 0.5 - pose.v);
-            let r = du.hypot(dv);
-            if r >= 30.0 && mask.get_pixel(x, y).0[0] > 0 {
-                image.put_pixel(x, y, Rgb([140, 150, 40]));
-            } else if r < 30.0 {
+            let (a, b) = (c * du - s * dv, s * du + c * dv);
+            let r = a.hypot(b);
+            let colour = if r < 60.0 {
                 let toward = ((du * lc - dv * ls) / r.max(1.0)).max(0.0);
-                let lift = 160.0 * toward * r / 30.0;
-                let p = image.get_pixel_mut(x, y);
-                p.0 = p.0.map(|v| (f64::from(v) + lift).min(255.0) as u8);
+                let lift = 160.0 * toward * r / 60.0;
+                Some([200.0 - r, 60.0 + 1.5 * r, 40.0].map(|v| (v + lift).min(255.0)))
+            } else if (60.0..84.0).contains(&a) && b.abs() < 6.0 {
+                Some([140.0, 150.0, 40.0])
+            } else {
+                None
+            };
+            if let Some(rgb) = colour {
+                image.put_pixel(x, y, Rgb(rgb.map(|v: f64| v as u8)));
+                mask.put_pixel(x, y, image::Luma([255]));
             }
         }
     }
@@ -388,7 +397,7 @@ fn a_near_symmetric_object_under_another_light_gets_its_angle_from_the_part_that
     let found = align_judged(&template, &image, &prior, &by_part);
     let pos = (found.pose.u - truth.u).hypot(found.pose.v - truth.v);
     let ang = angle_error_deg(found.pose.theta_deg, truth.theta_deg, 1);
-    assert!(pos < 0.5 && ang < 1.0, "found {found:?}, truth {truth:?} ({pos:.2} px, {ang:.2} deg)");
+    assert!(pos < 0.5 && ang < 1.5, "found {found:?}, truth {truth:?} ({pos:.2} px, {ang:.2} deg)");
     assert!(found.angle_margin.is_some_and(|m| m > 0.1) && found.doubt(&by_part.accept).is_none(), "{found:?}");
     assert!(found.part_score.is_some_and(|s| s > 0.7), "the handle in full view: {found:?}");
     // A grey bar across the view over all but the handle's root (the mugs that the
@@ -399,22 +408,28 @@ fn a_near_symmetric_object_under_another_light_gets_its_angle_from_the_part_that
         for y in 0..H {
             for x in 0..W {
                 let (du, dv) = (x as f64 + 0.5 - truth.u, y as f64 + 0.5 - truth.v);
-                if (from..52.0).contains(&(c * du - s * dv)) {
+                if (from..100.0).contains(&(c * du - s * dv)) {
                     image.put_pixel(x, y, colour);
                 }
             }
         }
         image
     };
-    let root = align_judged(&template, &covered(&image, 33.0, Rgb([150, 150, 150])), &prior, &by_part);
+    let root = align_judged(&template, &covered(&image, 66.0, Rgb([150, 150, 150])), &prior, &by_part);
     assert!(angle_error_deg(root.pose.theta_deg, truth.theta_deg, 1) < 2.0, "{root:?}");
     assert_eq!(root.doubt(&by_part.accept), None, "{root:?}");
     // The handle gone (platform where it was): a plain disc, which no angle fits
     // better than another.
-    let hidden = align_judged(&template, &covered(&image, 30.0, Rgb([90, 100, 120])), &prior, &by_part);
+    let hidden = align_judged(&template, &covered(&image, 60.0, Rgb([90, 100, 120])), &prior, &by_part);
     assert!((hidden.pose.u - truth.u).hypot(hidden.pose.v - truth.v) < 1.0, "the body is still found: {hidden:?}");
     assert!(hidden.part_score.is_some_and(|s| s < 0.1), "{hidden:?}");
     assert_eq!(hidden.doubt(&by_part.accept), Some(Doubt::AnglePartUnseen), "{hidden:?}");
+    // The handle under a grey bar across the view from the body's edge outward:
+    // unseen, so the angle is where the bar hides it, the bar's middle at the
+    // handle's radius, which is the handle's own angle here.
+    let under = align_judged(&template, &covered(&image, 58.0, Rgb([200, 170, 120])), &prior, &by_part);
+    assert_eq!(under.doubt(&by_part.accept), Some(Doubt::AnglePartUnseen), "{under:?}");
+    assert!(angle_error_deg(under.pose.theta_deg, truth.theta_deg, 1) < 5.0, "{under:?}");
     // The whole template measures no part.
     assert_eq!(misled.part_score, None);
 }

@@ -108,14 +108,14 @@ fn predict_writes_native_csv_and_refuses_non_images() {
     assert_eq!(v["n"], 2);
 
     // In words, a second line says how many poses the acceptance would not act on,
-    // and --details names the angle margin and the doubt per image.
+    // and --details names the angle margin, the part score and the doubt per image.
     let details = tmp.path().join("details.csv");
     let (ok, out, err) = pr3(&["eval", "--model", &model, "--dataset", &data, "--details", details.to_str().unwrap()]);
     assert!(ok, "{err}");
     let second = out.lines().nth(1).unwrap_or_default();
     assert!(second.starts_with("doubtful: ") && second.contains(" of 2 (score < 0.45"), "{out}");
     let header = std::fs::read_to_string(&details).unwrap().lines().next().unwrap_or_default().to_owned();
-    assert!(header.ends_with(",align_score,angle_margin,doubt"), "{header}");
+    assert!(header.ends_with(",align_score,angle_margin,part_score,doubt"), "{header}");
 
     // The untrained network alone is lost; its template alignment finds the
     // object. (Position only: the toy arrow's faint head leaves its angle nearly
