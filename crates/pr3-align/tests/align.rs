@@ -427,7 +427,7 @@ fn a_near_symmetric_object_under_another_light_gets_its_angle_from_the_part_that
     // The handle under a grey bar across the view from the body's edge outward:
     // unseen, so the angle is where the bar hides it, the bar's middle at the
     // handle's radius, which is the handle's own angle here.
-    let under = align_judged(&template, &covered(&image, 58.0, Rgb([200, 170, 120])), &prior, &by_part);
+    let under = align_judged(&template, &covered(&image, 58.0, Rgb([40, 40, 50])), &prior, &by_part);
     assert_eq!(under.doubt(&by_part.accept), Some(Doubt::AnglePartUnseen), "{under:?}");
     assert!(angle_error_deg(under.pose.theta_deg, truth.theta_deg, 1) < 5.0, "{under:?}");
     // The whole template measures no part.
