@@ -424,9 +424,10 @@ fn a_near_symmetric_object_under_another_light_gets_its_angle_from_the_part_that
     assert!((hidden.pose.u - truth.u).hypot(hidden.pose.v - truth.v) < 1.0, "the body is still found: {hidden:?}");
     assert!(hidden.part_score.is_some_and(|s| s < 0.1), "{hidden:?}");
     assert_eq!(hidden.doubt(&by_part.accept), Some(Doubt::AnglePartUnseen), "{hidden:?}");
-    // The handle under a grey bar across the view from the body's edge outward:
+    // The handle under a dark bar across the view from the body's edge outward:
     // unseen, so the angle is where the bar hides it, the bar's middle at the
-    // handle's radius, which is the handle's own angle here.
+    // handle's radius, which is the handle's own angle here. (A grey, blue or
+    // wooden bar there can pass for this yellow handle; bench/RESULTS.md.)
     let under = align_judged(&template, &covered(&image, 58.0, Rgb([40, 40, 50])), &prior, &by_part);
     assert_eq!(under.doubt(&by_part.accept), Some(Doubt::AnglePartUnseen), "{under:?}");
     assert!(angle_error_deg(under.pose.theta_deg, truth.theta_deg, 1) < 5.0, "{under:?}");
