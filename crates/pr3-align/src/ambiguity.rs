@@ -56,8 +56,9 @@ pub fn angle_weight_for(ambiguity: &RotationAmbiguity) -> f64 {
 /// Whether to decide the angle from the asymmetric part alone
 /// (`AlignConfig::angle_from_asymmetry`): when the view matches itself turned with
 /// a score of 0.7 or more, so that its body hardly tells one angle from another.
-/// Set between the two objects at hand (duck 0.41: its whole outline turns, and
-/// the part alone lost it 3 images; mug 0.91: the part alone gained 4, bench/RESULTS.md).
+/// Set between the two objects at hand (duck 0.41: its whole outline turns, and with
+/// the part deciding its angle its SR fell 99.0 → 89.5 %; mug 0.91: 95.0 → 98.0 %,
+/// bench/RESULTS.md), a rule checked on two objects only.
 pub fn angle_from_asymmetry_for(ambiguity: &RotationAmbiguity) -> bool {
     ambiguity.score >= 0.7
 }

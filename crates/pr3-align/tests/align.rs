@@ -200,23 +200,29 @@ fn parallax_is_learnt_from_unlabeled_views_and_removes_the_angle_bias() {
 /// A mug seen from above: a disc whose colour depends only on the distance from its
 /// centre (it looks the same at every angle), and a small handle tab at +x.
 fn mug(pose: ImagePose) -> (RgbImage, GrayImage) {
+    paint_object(pose, |a, b, _| {
+        let r = a.hypot(b);
+        if r < 30.0 {
+            Some([200.0 - 2.0 * r, 60.0 + 3.0 * r, 40.0])
+        } else if (30.0..42.0).contains(&a) && b.abs() < 5.0 {
+            Some([230.0, 220.0, 60.0])
+        } else {
+            None
+        }
+    })
+}
+
+/// An object at `pose` on a plain platform: `colour(a, b, (du, dv))` gives the RGB
+/// (0-255) at object-frame offset (a forward, b to the left; screen up at 0°) and
+/// image offset (du, dv) from the reference point, `None` off the object.
+fn paint_object(pose: ImagePose, colour: impl Fn(f64, f64, (f64, f64)) -> Option<[f64; 3]>) -> (RgbImage, GrayImage) {
     let (s, c) = pose.theta_deg.to_radians().sin_cos();
     let mut image = RgbImage::from_pixel(W, H, Rgb([90, 100, 120]));
     let mut mask = GrayImage::new(W, H);
     for y in 0..H {
         for x in 0..W {
             let (du, dv) = (x as f64 + 0.5 - pose.u, y as f64 + 0.5 - pose.v);
-            // Object frame: +a forward (the handle), +b to the left (screen up at 0°).
-            let (a, b) = (c * du - s * dv, s * du + c * dv);
-            let r = a.hypot(b);
-            let colour = if r < 30.0 {
-                Some([200.0 - 2.0 * r, 60.0 + 3.0 * r, 40.0])
-            } else if (30.0..42.0).contains(&a) && b.abs() < 5.0 {
-                Some([230.0, 220.0, 60.0])
-            } else {
-                None
-            };
-            if let Some(rgb) = colour {
+            if let Some(rgb) = colour(c * du - s * dv, s * du + c * dv, (du, dv)) {
                 image.put_pixel(x, y, Rgb(rgb.map(|v: f64| v as u8)));
                 mask.put_pixel(x, y, image::Luma([255]));
             }
@@ -330,31 +336,19 @@ fn the_angle_margin_and_score_say_when_a_pose_is_too_doubtful_to_act_on() {
 /// highlight on the body stays where the light is, whichever way the mug turns, as
 /// on a real mug's glazed inside.
 fn lit_mug(pose: ImagePose, light_deg: f64) -> (RgbImage, GrayImage) {
-    let (s, c) = pose.theta_deg.to_radians().sin_cos();
     let (ls, lc) = light_deg.to_radians().sin_cos();
-    let mut image = RgbImage::from_pixel(W, H, Rgb([90, 100, 120]));
-    let mut mask = GrayImage::new(W, H);
-    for y in 0..H {
-        for x in 0..W {
-            let (du, dv) = (x as f64 + 0.5 - pose.u, y as f64 + 0.5 - pose.v);
-            let (a, b) = (c * du - s * dv, s * du + c * dv);
-            let r = a.hypot(b);
-            let colour = if r < 60.0 {
-                let toward = ((du * lc - dv * ls) / r.max(1.0)).max(0.0);
-                let lift = 160.0 * toward * r / 60.0;
-                Some([200.0 - r, 60.0 + 1.5 * r, 40.0].map(|v| (v + lift).min(255.0)))
-            } else if (60.0..84.0).contains(&a) && b.abs() < 6.0 {
-                Some([140.0, 150.0, 40.0])
-            } else {
-                None
-            };
-            if let Some(rgb) = colour {
-                image.put_pixel(x, y, Rgb(rgb.map(|v: f64| v as u8)));
-                mask.put_pixel(x, y, image::Luma([255]));
-            }
+    paint_object(pose, |a, b, (du, dv)| {
+        let r = a.hypot(b);
+        if r < 60.0 {
+            let toward = ((du * lc - dv * ls) / r.max(1.0)).max(0.0);
+            let lift = 160.0 * toward * r / 60.0;
+            Some([200.0 - r, 60.0 + 1.5 * r, 40.0].map(|v| (v + lift).min(255.0)))
+        } else if (60.0..84.0).contains(&a) && b.abs() < 6.0 {
+            Some([140.0, 150.0, 40.0])
+        } else {
+            None
         }
-    }
-    (image, mask)
+    })
 }
 
 #[test]
