@@ -392,7 +392,7 @@ fn asymmetric_points(plane: &Plane, reference: (f64, f64), intensity_weight: f32
         .filter(|&(x, y, _)| x % stride == 0 && y % stride == 0)
         .filter_map(|(x, y, ring)| {
             let c = coverage(radius_of(x, y));
-            (c <= ASYMMETRIC_MAX_COVERAGE).then(|| (x, y, ring, ((1.0 - c) * (1.0 - c)) as f32))
+            (c <= ASYMMETRIC_MAX_COVERAGE).then_some((x, y, ring, ((1.0 - c) * (1.0 - c)) as f32))
         })
         .collect();
     // The ring points there include the platform around a round body, the same at
