@@ -231,9 +231,10 @@ fn align_with(template: &Template, image: &RgbImage, prior: &ImagePose, cfg: &Al
     if cfg.global_below.is_some_and(|threshold| f64::from(best.score) < threshold) {
         // The whole image holds many more look-alikes than the window (occluder
         // edges, shadows, distractors), and an object hidden enough to fail the
-        // window ranks lower at the coarsest level: twice the candidates (measured:
-        // both mugs and the duck that the whole-image search put at a wrong place
-        // with 8 are found with 16; bench/RESULTS.md).
+        // window ranks lower at the coarsest level: three times the candidates (of
+        // the two mugs and two ducks it put at a wrong place with 8, 16 found one
+        // of each, 24 all four; it runs on few images, so at no measurable fps;
+        // bench/RESULTS.md).
         let whole =
             AlignConfig { search_radius_px: f64::from(native.0.max(native.1)), candidates: 3 * cfg.candidates, ..*cfg };
         let wide = search(template, &pyramid, &prior, &whole);

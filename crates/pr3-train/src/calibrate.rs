@@ -56,6 +56,7 @@ pub fn view_dependent_alignment(
 /// Fits the parallax on up to `max_images` unlabeled images, spread over the set,
 /// and, with `offset` and where dataset.json gives the scene's heights, its offset
 /// (`pr3_align::fit_reference_offset`); returns `cfg` with it. Prints a line per tenth of the work.
+/// Where the asymmetric part decides the angle, also that part's height (`part_height`).
 pub fn calibrate_parallax(
     dataset: &Dataset,
     template: &Template,
