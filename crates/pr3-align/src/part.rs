@@ -45,13 +45,13 @@ pub(crate) fn angle_from_part(
         .map(|&(_, s)| s)
         .fold(-1.0, f32::max);
     let judged = PartJudgement { score: turned.score, margin: turned.score - rival };
-    let angles: Vec<f64> = sweep.iter().map(|&(t, _)| t).collect();
-    let turned = match (turned.score < min_part_score)
-        .then(|| hidden_part_angle(template, part, plane, best, &parallax, &angles))
-    {
-        Some(Some(theta)) => Candidate { theta, ..turned },
-        _ => turned,
-    };
+    let hidden = (turned.score < min_part_score)
+        .then(|| {
+            let angles: Vec<f64> = sweep.iter().map(|&(t, _)| t).collect();
+            hidden_part_angle(template, part, plane, best, &parallax, &angles)
+        })
+        .flatten();
+    let turned = hidden.map_or(turned, |theta| Candidate { theta, ..turned });
     let level = template.level(k);
     let whole =
         |u: f64, v: f64, t: f64| score_continuous(level, plane, u, v, t - theta0, &template.parallax_at(k, u, v));
