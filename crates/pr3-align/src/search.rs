@@ -24,7 +24,8 @@ pub struct AlignConfig {
     /// Half-width of the square position window around the prior, native pixels.
     pub search_radius_px: f64,
     pub angles: AngleSearch,
-    /// Distinct coarse candidates refined further.
+    /// Distinct coarse candidates refined further (three times as many in the
+    /// whole-image search, see `global_below`).
     pub candidates: usize,
     /// The channels compared.
     #[serde(default)]

@@ -3,7 +3,7 @@
 use crate::{DeviceArg, HeadArg, PresetArg, SynthesisArg};
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use pr3_align::{Acceptance, Doubt};
+use pr3_align::{Acceptance, Alignment, Doubt};
 use pr3_net::Estimator;
 use pr3_synth::dataset::read_image;
 use pr3_synth::{Dataset, SynthConfig, Synthesizer};
@@ -218,9 +218,9 @@ pub fn eval(
                 format!("{:.4}", n.u),
                 format!("{:.4}", n.v),
                 format!("{:.4}", n.theta_deg),
-                est.align_score.map(|s| format!("{s:.4}")).unwrap_or_default(),
-                est.angle_margin.map(|s| format!("{s:.4}")).unwrap_or_default(),
-                est.part_score.map(|s| format!("{s:.4}")).unwrap_or_default(),
+                fixed4(est.alignment.map(|a| a.score)),
+                fixed4(est.alignment.and_then(|a| a.angle_margin)),
+                fixed4(est.alignment.and_then(|a| a.part_score)),
                 est.doubt.map(|d| d.as_str().to_owned()).unwrap_or_default(),
             ])?;
         }
@@ -252,7 +252,7 @@ fn print_acceptance(report: &EvalReport, accept: &Acceptance) {
         report.items.iter().filter(|(_, e, _)| e.doubt.is_none()).map(|(_, _, x)| *x).collect();
     let failures_refused = report.items.iter().filter(|(_, e, x)| e.doubt.is_some() && !x.success()).count();
     // The part's line only where a part decided the angle.
-    let part = if report.items.iter().any(|(_, e, _)| e.part_score.is_some()) {
+    let part = if report.items.iter().any(|(_, e, _)| e.alignment.is_some_and(|a| a.part_score.is_some())) {
         format!(", angle part's score < {:.2}: {unseen}", accept.min_part_score)
     } else {
         String::new()
@@ -270,6 +270,32 @@ fn print_acceptance(report: &EvalReport, accept: &Acceptance) {
     }
 }
 
+/// A value with four decimals, or nothing (a CSV cell).
+fn fixed4(value: Option<f64>) -> String {
+    value.map(|x| format!("{x:.4}")).unwrap_or_default()
+}
+
+/// Why a pose is doubtful, in words, with the figures that made it so.
+fn doubt_message(doubt: Doubt, found: &Alignment, accept: &Acceptance) -> String {
+    match doubt {
+        Doubt::LowScore => format!(
+            "doubtful pose: alignment score {:.3} (at least {:.3} accepted), the object may be out of view or mostly hidden",
+            found.score, accept.min_score
+        ),
+        Doubt::AnglePartUnseen => format!(
+            "doubtful angle: the part that tells the angle scores {:.3} (at least {:.3} accepted); it is most likely hidden",
+            found.part_score.unwrap_or_default(),
+            accept.min_part_score
+        ),
+        Doubt::AmbiguousAngle => format!(
+            "doubtful angle: its score is {:+.3} against the best angle 15° or more away (at least {:+.3} accepted); \
+             the image hardly tells this angle from another",
+            found.angle_margin.unwrap_or_default(),
+            accept.min_angle_margin
+        ),
+    }
+}
+
 pub fn predict(
     model: &Path,
     images: &[PathBuf],
@@ -282,37 +308,13 @@ pub fn predict(
     // Read everything first: a bad file fails the command before anything is written.
     let decoded = images.iter().map(|p| read_image(p)).collect::<Result<Vec<_>, _>>()?;
     let accept = estimator.checkpoint().align.map(|a| a.accept).unwrap_or_default();
-    let (min_margin, min_part_score) = (accept.min_angle_margin, accept.min_part_score);
     let mut text = String::from("file,u,v,theta_deg\n");
     for (path, image) in images.iter().zip(&decoded) {
         let estimate = estimator.estimate_one(image);
         let pose = estimate.pose;
         let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        match (estimate.doubt, estimate.align_score, estimate.angle_margin) {
-            (Some(Doubt::LowScore), Some(score), _) => {
-                eprintln!(
-                    "{}: doubtful pose: alignment score {score:.3}, the object may be out of view or mostly hidden",
-                    path.display()
-                )
-            }
-            (Some(Doubt::AnglePartUnseen), _, _) => {
-                eprintln!(
-                    "{}: doubtful angle: the part that tells the angle scores {:.3} (at least {:.3} accepted); \
-                     it is most likely hidden",
-                    path.display(),
-                    estimate.part_score.unwrap_or_default(),
-                    min_part_score
-                )
-            }
-            (Some(Doubt::AmbiguousAngle), _, Some(margin)) => {
-                eprintln!(
-                    "{}: doubtful angle: its score is {margin:+.3} against the best angle 15° or more \
-                     away (at least {:+.3} accepted); the image hardly tells this angle from another",
-                    path.display(),
-                    min_margin
-                )
-            }
-            _ => {}
+        if let (Some(doubt), Some(found)) = (estimate.doubt, estimate.alignment) {
+            eprintln!("{}: {}", path.display(), doubt_message(doubt, &found, &accept));
         }
         if name.contains([',', '"', '\n']) {
             bail!("{}: file name contains a character that CSV would have to quote", path.display());

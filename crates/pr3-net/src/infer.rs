@@ -7,7 +7,7 @@ use crate::decode::decode_maps;
 use crate::preprocess::{frame_for, frames_to_tensor};
 use crate::{NetError, PoseHead, Pr3Net};
 use image::DynamicImage;
-use pr3_align::{align_judged, AlignConfig, Doubt, Template};
+use pr3_align::{align_judged, AlignConfig, Alignment, Doubt, Template};
 use pr3_types::ImagePose;
 use std::path::Path;
 use tch::{nn, Device};
@@ -29,16 +29,11 @@ pub struct Estimate {
     pub pose: ImagePose,
     /// The network's own pose, native pixels.
     pub network: ImagePose,
-    /// The template's ZNCC score at `pose` in [-1, 1], when alignment ran.
-    pub align_score: Option<f64>,
-    /// How clearly the image tells the angle found from every other one
-    /// (`pr3_align::Alignment::angle_margin`), when alignment ran.
-    pub angle_margin: Option<f64>,
-    /// The score of the part that decided the angle, where one did
-    /// (`pr3_align::Alignment::part_score`).
-    pub part_score: Option<f64>,
-    /// Why the pose should not be acted on (`pr3_align::Alignment::doubt`), if the
-    /// alignment ran and found it doubtful.
+    /// What the template alignment found (its score, angle margin and part score),
+    /// when it ran.
+    pub alignment: Option<Alignment>,
+    /// Why the pose should not be acted on (`pr3_align::Alignment::doubt` under the
+    /// model's acceptance), if the alignment ran and found it doubtful.
     pub doubt: Option<Doubt>,
 }
 
@@ -68,24 +63,10 @@ impl Estimator {
     pub fn estimate_one(&self, image: &DynamicImage) -> Estimate {
         let network = self.network_poses(std::slice::from_ref(image))[0];
         match &self.aligner {
-            None => Estimate {
-                pose: network,
-                network,
-                align_score: None,
-                angle_margin: None,
-                part_score: None,
-                doubt: None,
-            },
+            None => Estimate { pose: network, network, alignment: None, doubt: None },
             Some((template, cfg)) => {
                 let found = align_judged(template, &image.to_rgb8(), &network, cfg);
-                Estimate {
-                    pose: found.pose,
-                    network,
-                    align_score: Some(found.score),
-                    angle_margin: found.angle_margin,
-                    part_score: found.part_score,
-                    doubt: found.doubt(&cfg.accept),
-                }
+                Estimate { pose: found.pose, network, alignment: Some(found), doubt: found.doubt(&cfg.accept) }
             }
         }
     }

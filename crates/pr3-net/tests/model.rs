@@ -109,5 +109,5 @@ fn a_model_that_aligns_needs_its_template() {
     let image = image::DynamicImage::new_rgb8(128, 96);
     let estimate = estimator.estimate_one(&image);
     assert_eq!(estimate.pose, estimate.network);
-    assert!(estimate.align_score.is_none());
+    assert!(estimate.alignment.is_none());
 }

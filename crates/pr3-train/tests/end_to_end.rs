@@ -69,7 +69,7 @@ fn short_training_beats_an_untrained_model() {
     // ambiguous; the rendered data sets measure it, see bench/RESULTS.md.)
     let aligned = evaluate_test_split(&Estimator::load(&trained_dir, Device::Cpu).unwrap(), &data).unwrap();
     eprintln!("aligned   {:?}", aligned.metrics);
-    assert!(aligned.items.iter().all(|(_, e, _)| e.align_score.is_some()), "alignment ran on every image");
+    assert!(aligned.items.iter().all(|(_, e, _)| e.alignment.is_some()), "alignment ran on every image");
     assert!(
         aligned.metrics.ape < 1.0 && aligned.metrics.ape < 0.5 * after.ape,
         "alignment did not fix the position: {:?} vs network {after:?}",
