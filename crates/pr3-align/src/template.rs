@@ -366,7 +366,8 @@ const ASYMMETRIC_MAX_COVERAGE: f64 = 0.45;
 /// (1 − coverage)²: the emptier its circle, the more a point there tells the angle.
 /// Pure geometry of the mask, so the light's patterns on the body (a highlight in a
 /// mug) take no part. One sector; `None` for a shape that fills every circle it
-/// reaches (a disc) or leaves fewer than `MIN_SECTOR_POINTS` such points.
+/// reaches (a disc: then only platform ring points, under 8 of the object's own, are
+/// at such radii) or leaves fewer than `MIN_SECTOR_POINTS` such points.
 fn asymmetric_points(plane: &Plane, reference: (f64, f64), intensity_weight: f32) -> Option<TemplateLevel> {
     let radius_of = |x: usize, y: usize| (x as f64 + 0.5 - reference.0).hypot(y as f64 + 0.5 - reference.1);
     let selected = object_and_ring(plane, true);
