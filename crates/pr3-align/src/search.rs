@@ -127,6 +127,28 @@ impl Doubt {
             Self::AmbiguousAngle => "ambiguous_angle",
         }
     }
+
+    /// Why `found` is doubtful, in words, with the figures that made it so: what
+    /// `pr3 predict` prints and the pose service answers, so both say the same.
+    pub fn explain(self, found: &Alignment, accept: &Acceptance) -> String {
+        match self {
+            Self::LowScore => format!(
+                "doubtful pose: alignment score {:.3} (at least {:.3} accepted), the object may be out of view or mostly hidden",
+                found.score, accept.min_score
+            ),
+            Self::AnglePartUnseen => format!(
+                "doubtful angle: the part that tells the angle scores {:.3} (at least {:.3} accepted); it is most likely hidden",
+                found.part_score.unwrap_or_default(),
+                accept.min_part_score
+            ),
+            Self::AmbiguousAngle => format!(
+                "doubtful angle: its score is {:+.3} against the best angle {MARGIN_TURN_DEG}° or more away (at least {:+.3} accepted); \
+                 the image hardly tells this angle from another",
+                found.angle_margin.unwrap_or_default(),
+                accept.min_angle_margin
+            ),
+        }
+    }
 }
 
 fn default_centre_weight() -> f64 {

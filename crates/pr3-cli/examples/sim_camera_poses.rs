@@ -53,7 +53,7 @@ async fn main() -> Result<()> {
         let request = CaptureRequest { encoding: ImageEncoding::Jpeg.into(), jpeg_quality: 0 };
         let image = camera.capture(request).await?.into_inner().image.context("capture without an image")?;
         let image = image::load_from_memory(&image.data).context("decoding the capture")?;
-        let estimate = estimator.estimate_one(&image).pose;
+        let estimate = estimator.estimate_one(&image)?.pose;
         let e = PoseErrors::measure(&estimate, &truth, (width, height), symmetry);
         println!(
             "{i},{:.2},{:.2},{:.2},{:.2},{:.2},{:.2},{:.2},{:.2}",

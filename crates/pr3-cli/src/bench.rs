@@ -53,11 +53,11 @@ pub fn run(args: BenchArgs) -> Result<()> {
             [1, 1, checkpoint.net.input_height as i64, checkpoint.net.input_width as i64],
             (Kind::Float, device),
         );
-        let _ = estimate_input_frame(&net, &input);
+        estimate_input_frame(&net, &input)?;
         let runs = 50;
         let started = Instant::now();
         for _ in 0..runs {
-            let _ = estimate_input_frame(&net, &input);
+            estimate_input_frame(&net, &input)?;
         }
         let per = started.elapsed().as_secs_f64() / runs as f64;
         println!(

@@ -3,7 +3,7 @@
 use crate::{DeviceArg, HeadArg, PresetArg, SynthesisArg};
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use pr3_align::{Acceptance, Alignment, Doubt};
+use pr3_align::{Acceptance, Doubt};
 use pr3_net::Estimator;
 use pr3_synth::dataset::read_image;
 use pr3_synth::{Dataset, SynthConfig, Synthesizer};
@@ -275,27 +275,6 @@ fn fixed4(value: Option<f64>) -> String {
     value.map(|x| format!("{x:.4}")).unwrap_or_default()
 }
 
-/// Why a pose is doubtful, in words, with the figures that made it so.
-fn doubt_message(doubt: Doubt, found: &Alignment, accept: &Acceptance) -> String {
-    match doubt {
-        Doubt::LowScore => format!(
-            "doubtful pose: alignment score {:.3} (at least {:.3} accepted), the object may be out of view or mostly hidden",
-            found.score, accept.min_score
-        ),
-        Doubt::AnglePartUnseen => format!(
-            "doubtful angle: the part that tells the angle scores {:.3} (at least {:.3} accepted); it is most likely hidden",
-            found.part_score.unwrap_or_default(),
-            accept.min_part_score
-        ),
-        Doubt::AmbiguousAngle => format!(
-            "doubtful angle: its score is {:+.3} against the best angle 15° or more away (at least {:+.3} accepted); \
-             the image hardly tells this angle from another",
-            found.angle_margin.unwrap_or_default(),
-            accept.min_angle_margin
-        ),
-    }
-}
-
 pub fn predict(
     model: &Path,
     images: &[PathBuf],
@@ -310,11 +289,12 @@ pub fn predict(
     let accept = estimator.checkpoint().align.map(|a| a.accept).unwrap_or_default();
     let mut text = String::from("file,u,v,theta_deg\n");
     for (path, image) in images.iter().zip(&decoded) {
-        let estimate = estimator.estimate_one(image);
+        let estimate =
+            estimator.estimate_one(image).with_context(|| format!("{}: estimation failed", path.display()))?;
         let pose = estimate.pose;
         let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         if let (Some(doubt), Some(found)) = (estimate.doubt, estimate.alignment) {
-            eprintln!("{}: {}", path.display(), doubt_message(doubt, &found, &accept));
+            eprintln!("{}: {}", path.display(), doubt.explain(&found, &accept));
         }
         if name.contains([',', '"', '\n']) {
             bail!("{}: file name contains a character that CSV would have to quote", path.display());

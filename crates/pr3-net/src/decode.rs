@@ -7,15 +7,16 @@
 //! fixes the angle more precisely than a near one.
 
 use crate::preprocess::tensor_to_frame;
-use crate::NetConfig;
+use crate::{NetConfig, NetError};
 use pr3_types::peak::find_peak;
 use pr3_types::ImagePose;
 use tch::Tensor;
 
 /// Decodes one sample's maps (C×h×w: foreground, reference point, keypoints) into
 /// a pose in input pixels. `fallback_theta` is used when no keypoint is visible.
-pub fn decode_maps(maps: &Tensor, config: &NetConfig, fallback_theta: f64) -> ImagePose {
-    let reference = find_peak(&tensor_to_frame(&maps.get(1)), 2).expect("non-empty heatmap");
+pub fn decode_maps(maps: &Tensor, config: &NetConfig, fallback_theta: f64) -> Result<ImagePose, NetError> {
+    let reference = find_peak(&tensor_to_frame(&maps.get(1)), 2)
+        .ok_or_else(|| NetError::InvalidInput("the reference point's heatmap is empty".into()))?;
     let k = config.symmetry_order.max(1) as f64;
     let (mut sx, mut sy) = (0.0f64, 0.0f64);
     for (i, (offset, distance)) in config.keypoint_offsets_deg.iter().zip(&config.keypoint_distances_px).enumerate() {
@@ -29,7 +30,7 @@ pub fn decode_maps(maps: &Tensor, config: &NetConfig, fallback_theta: f64) -> Im
         sy += weight * estimate.sin();
     }
     let theta = if sx.hypot(sy) > 1e-9 { sy.atan2(sx).to_degrees() / k } else { fallback_theta };
-    ImagePose::new(reference.u, reference.v, theta)
+    Ok(ImagePose::new(reference.u, reference.v, theta))
 }
 
 /// The keypoint offsets and distances of the annotated view for [`NetConfig`]:
@@ -88,7 +89,7 @@ mod tests {
             ],
             0,
         );
-        let pose = decode_maps(&maps, &config, 0.0);
+        let pose = decode_maps(&maps, &config, 0.0).unwrap();
         assert!((pose.u - u).abs() < 0.01 && (pose.v - v).abs() < 0.01, "{pose:?}");
         assert!(pr3_types::angle_error_deg(pose.theta_deg, t, 1) < 0.5, "{pose:?}");
     }

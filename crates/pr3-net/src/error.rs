@@ -20,6 +20,9 @@ pub enum NetError {
     /// The model's template (its copy of the annotated view) is missing or bad.
     #[error("model template: {0}")]
     Template(#[from] pr3_align::AlignError),
+    /// An input the network cannot take (a frame of another size, an empty map).
+    #[error("invalid input: {0}")]
+    InvalidInput(String),
     #[error("{}: {source}", path.display())]
     Io { path: PathBuf, source: std::io::Error },
 }

@@ -1,25 +1,45 @@
 //! Inference: a loaded model that turns images into native-pixel poses: the
 //! network's estimate, then (unless the model says otherwise) the template aligned
 //! there at native resolution.
+//!
+//! The two halves are separate types because they live on different threads in a
+//! server: a [`Network`] owns libtorch tensors, which are `Send` but not `Sync`, so
+//! one thread runs it (and batches for it); an [`Aligner`] is plain Rust data and
+//! `Sync`, so any number of threads align with one shared copy. [`Estimator`] puts
+//! them together for the CLI and evaluation; both paths run the same code.
 
 use crate::checkpoint::{load_checkpoint, Checkpoint, TEMPLATE_DIR};
 use crate::decode::decode_maps;
 use crate::preprocess::{frame_for, frames_to_tensor};
-use crate::{NetError, PoseHead, Pr3Net};
-use image::DynamicImage;
+use crate::{NetConfig, NetError, PoseHead, Pr3Net};
+use image::{DynamicImage, RgbImage};
 use pr3_align::{align_judged, AlignConfig, Alignment, Doubt, Template};
-use pr3_types::ImagePose;
+use pr3_types::{GrayFrame, ImagePose};
 use std::path::Path;
 use tch::{nn, Device};
 
-/// A model in evaluation mode, ready to estimate poses.
-pub struct Estimator {
-    checkpoint: Checkpoint,
+/// The network of a model in evaluation mode: turns network-input frames into poses.
+pub struct Network {
+    config: NetConfig,
     // Owns the weights that `net` refers to.
     _vs: nn::VarStore,
     net: Pr3Net,
     device: Device,
-    aligner: Option<(Template, AlignConfig)>,
+}
+
+/// The template alignment of a model: refines a network pose at native resolution
+/// and judges it. `Sync`: share one in an `Arc`.
+pub struct Aligner {
+    template: Template,
+    config: AlignConfig,
+}
+
+/// A model folder, loaded: its description, its network and (where it aligns) its
+/// aligner.
+pub struct Model {
+    pub checkpoint: Checkpoint,
+    pub network: Network,
+    pub aligner: Option<Aligner>,
 }
 
 /// One image's result.
@@ -37,15 +57,121 @@ pub struct Estimate {
     pub doubt: Option<Doubt>,
 }
 
-impl Estimator {
-    /// Loads a model folder.
+impl Estimate {
+    /// The network's pose taken as it is (no alignment ran, nothing judged it).
+    pub fn unaligned(network: ImagePose) -> Self {
+        Self { pose: network, network, alignment: None, doubt: None }
+    }
+}
+
+impl Model {
+    /// Loads a model folder: config, checked weights and template.
     pub fn load(dir: &Path, device: Device) -> Result<Self, NetError> {
         let (checkpoint, vs, net) = load_checkpoint(dir, device)?;
         let aligner = match checkpoint.align {
-            Some(cfg) => Some((Template::load(&dir.join(TEMPLATE_DIR), checkpoint.net.symmetry_order, &cfg)?, cfg)),
+            Some(config) => Some(Aligner {
+                template: Template::load(&dir.join(TEMPLATE_DIR), checkpoint.net.symmetry_order, &config)?,
+                config,
+            }),
             None => None,
         };
-        Ok(Self { checkpoint, _vs: vs, net, device, aligner })
+        let network = Network { config: checkpoint.net.clone(), _vs: vs, net, device };
+        Ok(Self { checkpoint, network, aligner })
+    }
+}
+
+impl Network {
+    /// The architecture and input size.
+    pub fn config(&self) -> &NetConfig {
+        &self.config
+    }
+
+    /// An image resized and converted to this network's input frame. Pure: callers
+    /// may prepare frames on any thread and hand them to the network's.
+    pub fn frame(&self, image: &DynamicImage) -> GrayFrame {
+        frame_for(&self.config, image)
+    }
+
+    /// The network's poses for `frames`, batched, in input pixels.
+    pub fn poses(&self, frames: &[&GrayFrame]) -> Result<Vec<ImagePose>, NetError> {
+        if frames.is_empty() {
+            return Ok(Vec::new());
+        }
+        let (w, h) = (self.config.input_width, self.config.input_height);
+        if let Some(f) = frames.iter().find(|f| (f.width, f.height) != (w, h)) {
+            return Err(NetError::InvalidInput(format!(
+                "frame of {}×{} px, the network takes {w}×{h}",
+                f.width, f.height
+            )));
+        }
+        estimate_input_frame(&self.net, &frames_to_tensor(frames, self.device))
+    }
+
+    /// The network's pose for one image, in that image's native pixels.
+    pub fn pose(&self, image: &DynamicImage) -> Result<ImagePose, NetError> {
+        let frame = self.frame(image);
+        let pose = self.poses(&[&frame])?[0];
+        Ok(self.to_native(&pose, (image.width(), image.height())))
+    }
+
+    /// A pose in input pixels rescaled to an image of `native` size.
+    pub fn to_native(&self, pose: &ImagePose, native: (u32, u32)) -> ImagePose {
+        pose.rescaled((self.config.input_width, self.config.input_height), native)
+    }
+
+    /// Runs one blank frame through the network: the first call pays for libtorch's
+    /// lazy initialisation, so a server does it before it reports ready.
+    pub fn warm_up(&self) -> Result<(), NetError> {
+        let (w, h) = (self.config.input_width, self.config.input_height);
+        let blank = GrayFrame { width: w, height: h, data: vec![0.5; (w * h) as usize] };
+        self.poses(&[&blank]).map(|_| ())
+    }
+
+    /// The auxiliary branch's maps for one image (foreground, then heatmaps), each
+    /// a frame at network input size; `None` for a model without the branch.
+    pub fn maps(&self, image: &DynamicImage) -> Option<Vec<GrayFrame>> {
+        if !self.config.auxiliary {
+            return None;
+        }
+        let frame = self.frame(image);
+        let input = frames_to_tensor(&[&frame], self.device);
+        let maps = tch::no_grad(|| self.net.forward(&input, false, true)).maps?;
+        let maps = maps.get(0).to_device(Device::Cpu);
+        Some((0..maps.size()[0]).map(|c| crate::preprocess::tensor_to_frame(&maps.get(c))).collect())
+    }
+}
+
+impl Aligner {
+    /// How this model aligns and judges (its acceptance included).
+    pub fn config(&self) -> &AlignConfig {
+        &self.config
+    }
+
+    /// The native image size (width, height) the template was cut from.
+    pub fn native_size(&self) -> (u32, u32) {
+        self.template.native_size
+    }
+
+    /// Aligns the template at `network` (native pixels of `image`) and judges the
+    /// pose found.
+    pub fn estimate(&self, image: &RgbImage, network: ImagePose) -> Estimate {
+        let found = align_judged(&self.template, image, &network, &self.config);
+        Estimate { pose: found.pose, network, alignment: Some(found), doubt: found.doubt(&self.config.accept) }
+    }
+}
+
+/// A model for one caller on one thread: the CLI's and evaluation's view.
+pub struct Estimator {
+    checkpoint: Checkpoint,
+    network: Network,
+    aligner: Option<Aligner>,
+}
+
+impl Estimator {
+    /// Loads a model folder.
+    pub fn load(dir: &Path, device: Device) -> Result<Self, NetError> {
+        let Model { checkpoint, network, aligner } = Model::load(dir, device)?;
+        Ok(Self { checkpoint, network, aligner })
     }
 
     /// Turns template alignment off: the network's pose alone (for ablations).
@@ -60,15 +186,12 @@ impl Estimator {
     }
 
     /// Estimates the pose in one image, with the network's own estimate beside it.
-    pub fn estimate_one(&self, image: &DynamicImage) -> Estimate {
-        let network = self.network_poses(std::slice::from_ref(image))[0];
-        match &self.aligner {
-            None => Estimate { pose: network, network, alignment: None, doubt: None },
-            Some((template, cfg)) => {
-                let found = align_judged(template, &image.to_rgb8(), &network, cfg);
-                Estimate { pose: found.pose, network, alignment: Some(found), doubt: found.doubt(&cfg.accept) }
-            }
-        }
+    pub fn estimate_one(&self, image: &DynamicImage) -> Result<Estimate, NetError> {
+        let network = self.network.pose(image)?;
+        Ok(match &self.aligner {
+            None => Estimate::unaligned(network),
+            Some(aligner) => aligner.estimate(&image.to_rgb8(), network),
+        })
     }
 
     /// The checkpoint description.
@@ -76,57 +199,27 @@ impl Estimator {
         &self.checkpoint
     }
 
-    /// Estimates the pose in each image, in that image's native pixels.
-    pub fn estimate(&self, images: &[DynamicImage]) -> Vec<ImagePose> {
-        if self.aligner.is_none() {
-            return self.network_poses(images);
-        }
-        images.iter().map(|image| self.estimate_one(image).pose).collect()
-    }
-
-    /// The network's poses, batched, in each image's native pixels.
-    fn network_poses(&self, images: &[DynamicImage]) -> Vec<ImagePose> {
-        let frames: Vec<_> = images.iter().map(|img| frame_for(&self.checkpoint.net, img)).collect();
-        let refs: Vec<_> = frames.iter().collect();
-        let input = frames_to_tensor(&refs, self.device);
-        let poses = estimate_input_frame(&self.net, &input);
-        let cfg = &self.checkpoint.net;
-        poses
-            .iter()
-            .zip(images)
-            .map(|(p, img)| p.rescaled((cfg.input_width, cfg.input_height), (img.width(), img.height())))
-            .collect()
-    }
-
-    /// The auxiliary branch's maps for one image (foreground, then heatmaps), each
-    /// a frame at network input size; `None` for a model without the branch.
-    pub fn maps(&self, image: &DynamicImage) -> Option<Vec<pr3_types::GrayFrame>> {
-        if !self.checkpoint.net.auxiliary {
-            return None;
-        }
-        let frame = frame_for(&self.checkpoint.net, image);
-        let input = frames_to_tensor(&[&frame], self.device);
-        let maps = tch::no_grad(|| self.net.forward(&input, false, true)).maps?;
-        let maps = maps.get(0).to_device(Device::Cpu);
-        Some((0..maps.size()[0]).map(|c| crate::preprocess::tensor_to_frame(&maps.get(c))).collect())
+    /// The auxiliary branch's maps for one image (see [`Network::maps`]).
+    pub fn maps(&self, image: &DynamicImage) -> Option<Vec<GrayFrame>> {
+        self.network.maps(image)
     }
 }
 
 /// Runs `net` in evaluation mode on an N×1×H×W input and returns poses in input
 /// pixels, decoded by the configured head.
-pub fn estimate_input_frame(net: &Pr3Net, input: &tch::Tensor) -> Vec<ImagePose> {
+pub fn estimate_input_frame(net: &Pr3Net, input: &tch::Tensor) -> Result<Vec<ImagePose>, NetError> {
     let cfg = net.config();
     let heatmap = cfg.head == PoseHead::Heatmap;
     tch::no_grad(|| {
         let out = net.forward(input, false, heatmap);
         let pose = out.pose.to_device(Device::Cpu).to_kind(tch::Kind::Double);
-        let rows = Vec::<Vec<f64>>::try_from(pose).expect("N×3 pose tensor");
+        let rows = Vec::<Vec<f64>>::try_from(pose)?;
         match out.maps {
             Some(maps) if heatmap => {
                 let maps = maps.to_device(Device::Cpu);
                 rows.iter().enumerate().map(|(i, r)| decode_maps(&maps.get(i as i64), cfg, r[2])).collect()
             }
-            _ => rows.iter().map(|r| ImagePose::new(r[0], r[1], r[2])).collect(),
+            _ => Ok(rows.iter().map(|r| ImagePose::new(r[0], r[1], r[2])).collect()),
         }
     })
 }

@@ -107,7 +107,7 @@ fn a_model_that_aligns_needs_its_template() {
     let estimator = Estimator::load(dir.path(), Device::Cpu).unwrap();
     assert!(!estimator.aligns());
     let image = image::DynamicImage::new_rgb8(128, 96);
-    let estimate = estimator.estimate_one(&image);
+    let estimate = estimator.estimate_one(&image).unwrap();
     assert_eq!(estimate.pose, estimate.network);
     assert!(estimate.alignment.is_none());
 }

@@ -29,9 +29,11 @@ pub fn evaluate_test_split(estimator: &Estimator, dataset_root: &Path) -> Result
     let items = Dataset::test_split(dataset_root)?;
     let images = items.iter().map(|item| read_image(&item.path)).collect::<Result<Vec<_>, _>>()?;
     // One warm-up run: the first call pays for libtorch's lazy initialisation.
-    let _ = estimator.estimate_one(&images[0]);
+    if let Some(first) = images.first() {
+        estimator.estimate_one(first)?;
+    }
     let started = Instant::now();
-    let predictions: Vec<Estimate> = images.iter().map(|image| estimator.estimate_one(image)).collect();
+    let predictions = images.iter().map(|image| estimator.estimate_one(image)).collect::<Result<Vec<Estimate>, _>>()?;
     let elapsed = started.elapsed().as_secs_f64();
     let mut out = Vec::with_capacity(items.len());
     for ((item, pred), image) in items.into_iter().zip(predictions).zip(&images) {

@@ -174,7 +174,7 @@ pub fn train(dataset: &Dataset, cfg: &TrainConfig, device: Device, out: &Path) -
     };
     let finetune_s = started.elapsed().as_secs_f64() - supervised_s;
 
-    let validation = validate(&net, &synth, cfg, device);
+    let validation = validate(&net, &synth, cfg, device)?;
     eprintln!(
         "validation ({} synthetic samples): APE {:.2} px, AAE {:.2} deg, SR {:.1} %",
         validation.n, validation.ape, validation.aae, validation.sr
@@ -206,7 +206,12 @@ pub fn train(dataset: &Dataset, cfg: &TrainConfig, device: Device, out: &Path) -
 }
 
 /// Metrics on the held-back synthetic split, at 448×300 scale.
-pub fn validate(net: &Pr3Net, synth: &Arc<Synthesizer>, cfg: &TrainConfig, device: Device) -> PoseMetrics {
+pub fn validate(
+    net: &Pr3Net,
+    synth: &Arc<Synthesizer>,
+    cfg: &TrainConfig,
+    device: Device,
+) -> Result<PoseMetrics, TrainError> {
     let input = (cfg.net.input_width, cfg.net.input_height);
     let symmetry = net.config().symmetry_order;
     let mut errors = Vec::with_capacity(cfg.val_samples as usize);
@@ -214,12 +219,12 @@ pub fn validate(net: &Pr3Net, synth: &Arc<Synthesizer>, cfg: &TrainConfig, devic
     let samples: Vec<_> = stream.collect();
     for chunk in samples.chunks(16) {
         let batch = Batch::new(chunk, device);
-        let predicted = estimate_input_frame(net, &batch.images);
+        let predicted = estimate_input_frame(net, &batch.images)?;
         for (p, s) in predicted.iter().zip(chunk) {
             errors.push(PoseErrors::measure(p, &s.pose, input, symmetry));
         }
     }
-    PoseMetrics::aggregate(&errors).expect("validation split is not empty")
+    PoseMetrics::aggregate(&errors).ok_or_else(|| TrainError::Invalid("the validation split is empty".into()))
 }
 
 fn write_model_dir(
