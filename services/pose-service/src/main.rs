@@ -1,0 +1,19 @@
+//! `pose-service`: parses the flags, binds, serves until SIGTERM or Ctrl-C.
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use pose_service::{Config, PoseServiceArgs};
+
+#[tokio::main]
+async fn main() -> Result<()> {
+    let args = PoseServiceArgs::parse();
+    pr3_grpc::init_tracing(&args.grpc.log_filter).map_err(anyhow::Error::msg)?;
+    let config = Config::try_from(&args).map_err(anyhow::Error::msg)?;
+    let listener = tokio::net::TcpListener::bind(args.grpc.listen)
+        .await
+        .with_context(|| format!("cannot listen on {}", args.grpc.listen))?;
+    // The bound address on stdout: with --listen HOST:0 it is how a caller learns the port.
+    println!("pose-service listening on {}", listener.local_addr()?);
+    pose_service::serve(config, listener, pr3_grpc::shutdown_signal()).await?;
+    Ok(())
+}
