@@ -1,0 +1,113 @@
+//! Model artifacts by content: a model folder is stored under the SHA-256 of its
+//! weights file, so the same network is stored once, and a registry row names it by
+//! that hash alone.
+
+use crate::StoreError;
+use sha2::{Digest, Sha256};
+use std::path::{Path, PathBuf};
+
+/// The weights file whose hash identifies a model folder (`pr3_net`'s name for it).
+pub const WEIGHTS_FILE: &str = "model.safetensors";
+
+/// Where model folders live. A local folder implements it; an S3-compatible store
+/// would upload in `put_model_folder` and download into a cache in `model_folder`.
+/// Blocking: call from a blocking thread.
+pub trait ArtifactStore: Send + Sync {
+    /// Stores a copy of the model folder `dir` (idempotent) and returns its hex
+    /// SHA-256.
+    fn put_model_folder(&self, dir: &Path) -> Result<String, StoreError>;
+    /// A local folder holding the model stored under `sha256`.
+    fn model_folder(&self, sha256: &str) -> Result<PathBuf, StoreError>;
+}
+
+/// The hex SHA-256 of a model folder's weights file.
+pub fn model_folder_sha256(dir: &Path) -> Result<String, StoreError> {
+    let weights = dir.join(WEIGHTS_FILE);
+    let bytes = std::fs::read(&weights).map_err(|e| io_error(&weights, e))?;
+    Ok(format!("{:x}", Sha256::digest(&bytes)))
+}
+
+/// Artifacts in a folder: `ROOT/models/<sha256>/`.
+#[derive(Clone, Debug)]
+pub struct LocalArtifacts {
+    root: PathBuf,
+}
+
+impl LocalArtifacts {
+    /// Uses (and creates) `root`.
+    pub fn open(root: &Path) -> Result<Self, StoreError> {
+        std::fs::create_dir_all(root.join("models")).map_err(|e| io_error(root, e))?;
+        Ok(Self { root: root.to_owned() })
+    }
+}
+
+impl ArtifactStore for LocalArtifacts {
+    fn put_model_folder(&self, dir: &Path) -> Result<String, StoreError> {
+        let sha256 = model_folder_sha256(dir)?;
+        let target = self.root.join("models").join(&sha256);
+        if target.is_dir() {
+            return Ok(sha256);
+        }
+        // Copy beside it, then rename: a reader never sees half a model.
+        let partial = self.root.join("models").join(format!("{sha256}.partial"));
+        let _ = std::fs::remove_dir_all(&partial);
+        copy_dir(dir, &partial)?;
+        match std::fs::rename(&partial, &target) {
+            Ok(()) => Ok(sha256),
+            // Another writer got there first with the same content.
+            Err(_) if target.is_dir() => {
+                let _ = std::fs::remove_dir_all(&partial);
+                Ok(sha256)
+            }
+            Err(e) => Err(io_error(&target, e)),
+        }
+    }
+
+    fn model_folder(&self, sha256: &str) -> Result<PathBuf, StoreError> {
+        let folder = self.root.join("models").join(sha256);
+        if sha256.len() != 64 || !sha256.bytes().all(|b| b.is_ascii_hexdigit()) || !folder.is_dir() {
+            return Err(StoreError::NotFound { kind: "model artifact", name: sha256.into() });
+        }
+        Ok(folder)
+    }
+}
+
+fn copy_dir(from: &Path, to: &Path) -> Result<(), StoreError> {
+    std::fs::create_dir_all(to).map_err(|e| io_error(to, e))?;
+    for entry in std::fs::read_dir(from).map_err(|e| io_error(from, e))? {
+        let entry = entry.map_err(|e| io_error(from, e))?;
+        let (source, target) = (entry.path(), to.join(entry.file_name()));
+        if source.is_dir() {
+            copy_dir(&source, &target)?;
+        } else {
+            std::fs::copy(&source, &target).map_err(|e| io_error(&source, e))?;
+        }
+    }
+    Ok(())
+}
+
+fn io_error(path: &Path, source: std::io::Error) -> StoreError {
+    StoreError::Internal { context: path.display().to_string(), source: Box::new(source) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_folder_is_stored_once_under_its_weights_hash() {
+        let tmp = tempfile::tempdir().unwrap();
+        let model = tmp.path().join("model");
+        std::fs::create_dir_all(model.join("template")).unwrap();
+        std::fs::write(model.join(WEIGHTS_FILE), b"weights").unwrap();
+        std::fs::write(model.join("template/label.json"), b"{}").unwrap();
+        let store = LocalArtifacts::open(&tmp.path().join("artifacts")).unwrap();
+        let sha = store.put_model_folder(&model).unwrap();
+        assert_eq!(sha, format!("{:x}", Sha256::digest(b"weights")));
+        assert_eq!(store.put_model_folder(&model).unwrap(), sha, "idempotent");
+        let stored = store.model_folder(&sha).unwrap();
+        assert_eq!(std::fs::read(stored.join("template/label.json")).unwrap(), b"{}");
+        assert!(matches!(store.model_folder(&"0".repeat(64)), Err(StoreError::NotFound { .. })));
+        assert!(store.model_folder("../../etc").is_err(), "only hashes name artifacts");
+    }
+}
