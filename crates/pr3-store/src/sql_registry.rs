@@ -1,6 +1,8 @@
 //! [`ModelRegistry`] on a [`Database`]: the same statements on Postgres and SQLite.
 
-use crate::registry::{validate_alias, validate_name, Alias, Lineage, ModelRegistry, ModelVersion, NewModelVersion, Registered};
+use crate::registry::{
+    validate_alias, validate_name, Alias, Lineage, ModelRegistry, ModelVersion, NewModelVersion, Registered,
+};
 use crate::{Database, StoreError};
 use sqlx::any::AnyRow;
 use sqlx::Row;
@@ -70,9 +72,9 @@ impl ModelRegistry for Database {
             .execute(&mut *tx)
             .await
             .map_err(sql_error)?;
-            let existing = sqlx::query(&self.sql(
-                &format!("SELECT {VERSION_COLUMNS} FROM model_versions WHERE name = $1 AND artifact_sha256 = $2"),
-            ))
+            let existing = sqlx::query(&self.sql(&format!(
+                "SELECT {VERSION_COLUMNS} FROM model_versions WHERE name = $1 AND artifact_sha256 = $2"
+            )))
             .bind(&new.name)
             .bind(&new.artifact_sha256)
             .fetch_optional(&mut *tx)
@@ -132,9 +134,9 @@ impl ModelRegistry for Database {
 
     async fn get(&self, name: &str, version: u32) -> Result<ModelVersion, StoreError> {
         let sql_error = |e| StoreError::from_sqlx("reading a model version", e);
-        let row = sqlx::query(&self.sql(
-            &format!("SELECT {VERSION_COLUMNS} FROM model_versions WHERE name = $1 AND version = $2"),
-        ))
+        let row = sqlx::query(
+            &self.sql(&format!("SELECT {VERSION_COLUMNS} FROM model_versions WHERE name = $1 AND version = $2")),
+        )
         .bind(name)
         .bind(version as i64)
         .fetch_optional(self.pool())
@@ -148,7 +150,8 @@ impl ModelRegistry for Database {
         let sql_error = |e| StoreError::from_sqlx("listing model versions", e);
         let rows = match name {
             Some(name) => {
-                let sql = self.sql(&format!("SELECT {VERSION_COLUMNS} FROM model_versions WHERE name = $1 ORDER BY version"));
+                let sql =
+                    self.sql(&format!("SELECT {VERSION_COLUMNS} FROM model_versions WHERE name = $1 ORDER BY version"));
                 sqlx::query(&sql).bind(name).fetch_all(self.pool()).await
             }
             None => {
@@ -206,9 +209,9 @@ impl ModelRegistry for Database {
 
     async fn get_alias(&self, name: &str, alias: &str) -> Result<Alias, StoreError> {
         let sql_error = |e| StoreError::from_sqlx("reading an alias", e);
-        let row = sqlx::query(&self.sql(
-            "SELECT name, alias, version, updated_at_ms FROM model_aliases WHERE name = $1 AND alias = $2",
-        ))
+        let row = sqlx::query(
+            &self.sql("SELECT name, alias, version, updated_at_ms FROM model_aliases WHERE name = $1 AND alias = $2"),
+        )
         .bind(name)
         .bind(alias)
         .fetch_optional(self.pool())

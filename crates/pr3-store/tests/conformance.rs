@@ -61,10 +61,7 @@ mod suite {
         db.set_alias("duck", "production", 2).await.unwrap();
         assert_eq!(db.get_alias("duck", "production").await.unwrap().version, 2, "moved");
         let refused = db.delete("duck", 2).await.unwrap_err();
-        assert!(
-            matches!(&refused, StoreError::FailedPrecondition(m) if m.contains("production")),
-            "{refused}"
-        );
+        assert!(matches!(&refused, StoreError::FailedPrecondition(m) if m.contains("production")), "{refused}");
         assert!(matches!(db.set_alias("duck", "line-3", 9).await, Err(StoreError::NotFound { .. })));
         assert!(matches!(db.set_alias("duck", "42", 1).await, Err(StoreError::Invalid { field: "alias", .. })));
         db.set_alias("duck", "line-3", 1).await.unwrap();
@@ -150,7 +147,8 @@ async fn postgres() -> Fixture {
             runtime.block_on(async move {
                 cleanup_db.close().await;
                 if let Ok(mut admin) = sqlx::PgConnection::connect(&admin_url).await {
-                    let _ = sqlx::query(&format!("DROP DATABASE IF EXISTS {name} WITH (FORCE)")).execute(&mut admin).await;
+                    let _ =
+                        sqlx::query(&format!("DROP DATABASE IF EXISTS {name} WITH (FORCE)")).execute(&mut admin).await;
                 }
             })
         })

@@ -35,6 +35,33 @@ pub struct PoseServiceArgs {
     /// Threads that decode images and align templates at once (default: the cores).
     #[arg(long, env = "PR3_CPU_WORKERS")]
     pub cpu_workers: Option<usize>,
+    /// The model registry database, shared with the training service:
+    /// `sqlite:PATH` (created when missing) or `postgres://USER@HOST:PORT/DB`.
+    /// Default: sqlite:STATE/registry.db, STATE being $PR3_STATE_DIR, else
+    /// $XDG_STATE_HOME/pr3, else ~/.local/state/pr3.
+    #[arg(long, env = "PR3_DATABASE")]
+    pub database: Option<String>,
+    /// The artifact folder model folders are stored in by content (shared with the
+    /// training service). Default: STATE/artifacts.
+    #[arg(long, env = "PR3_ARTIFACTS")]
+    pub artifacts: Option<PathBuf>,
+    /// How often the registry is read again for versions and aliases another
+    /// replica or the training service changed.
+    #[arg(long, env = "PR3_REGISTRY_REFRESH", default_value = "10s", value_parser = humantime::parse_duration)]
+    pub registry_refresh: Duration,
+}
+
+/// The folder the database and artifacts default to, from the environment given
+/// (the binary passes its own; libraries read none).
+pub fn default_state_dir(env: impl Fn(&str) -> Option<String>) -> PathBuf {
+    let set = |key: &str| env(key).filter(|v| !v.is_empty());
+    if let Some(dir) = set("PR3_STATE_DIR") {
+        return dir.into();
+    }
+    if let Some(dir) = set("XDG_STATE_HOME") {
+        return PathBuf::from(dir).join("pr3");
+    }
+    PathBuf::from(set("HOME").unwrap_or_else(|| ".".into())).join(".local/state/pr3")
 }
 
 /// `--model NAME=DIR`.
@@ -50,7 +77,7 @@ impl FromStr for ModelArg {
         let Some((name, dir)) = text.split_once('=') else {
             return Err(format!("{text:?}: expected NAME=DIR (a name, '=', a model folder)"));
         };
-        validate_model_name(name)?;
+        pr3_store::registry::validate_name("model", name).map_err(|e| format!("{text:?}: {e}"))?;
         if dir.is_empty() {
             return Err(format!("{text:?}: the model folder after '=' is empty"));
         }
@@ -58,26 +85,15 @@ impl FromStr for ModelArg {
     }
 }
 
-/// A model name: letters, digits, '_', '-' and '.', starting with a letter or
-/// digit (no '@', which separates a version).
-pub fn validate_model_name(name: &str) -> Result<(), String> {
-    let valid_char = |c: char| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.');
-    match name.chars().next() {
-        None => Err("the model name is empty".into()),
-        Some(first) if !first.is_ascii_alphanumeric() => {
-            Err(format!("model name {name:?} must start with a letter or digit"))
-        }
-        _ if !name.chars().all(valid_char) => {
-            Err(format!("model name {name:?} may hold only letters, digits, '_', '-' and '.'"))
-        }
-        _ => Ok(()),
-    }
-}
-
 /// What [`crate::serve`] runs with.
 #[derive(Clone, Debug)]
 pub struct Config {
     pub models: Vec<ModelArg>,
+    /// The registry database URL.
+    pub database: String,
+    /// The artifact folder.
+    pub artifacts: PathBuf,
+    pub registry_refresh: Duration,
     pub limits: ServerLimits,
     pub batching: BatchConfig,
     pub torch_threads: usize,
@@ -85,10 +101,14 @@ pub struct Config {
 }
 
 impl Config {
-    /// Defaults for tests and embedding: no models, the server's default limits.
-    pub fn new(models: Vec<ModelArg>) -> Self {
+    /// Defaults for tests and embedding: the server's default limits, the
+    /// registry in `state_dir` (SQLite) with its artifacts beside it.
+    pub fn new(models: Vec<ModelArg>, state_dir: &std::path::Path) -> Self {
         Self {
             models,
+            database: format!("sqlite:{}", state_dir.join("registry.db").display()),
+            artifacts: state_dir.join("artifacts"),
+            registry_refresh: Duration::from_secs(10),
             limits: ServerLimits::default(),
             batching: BatchConfig::default(),
             torch_threads: 1,
@@ -101,16 +121,25 @@ fn default_cpu_workers() -> usize {
     std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2)
 }
 
-impl TryFrom<&PoseServiceArgs> for Config {
-    type Error = String;
-    fn try_from(args: &PoseServiceArgs) -> Result<Self, String> {
+impl Config {
+    /// The config `args` describe, with defaults under `state_dir`.
+    pub fn from_args(args: &PoseServiceArgs, state_dir: &std::path::Path) -> Result<Self, String> {
         let positive = |flag: &str, n: usize| if n == 0 { Err(format!("{flag} must be at least 1")) } else { Ok(n) };
         let mut names = std::collections::HashSet::new();
         if let Some(twice) = args.models.iter().find(|m| !names.insert(&m.name)) {
             return Err(format!("--model {}: the name is given twice", twice.name));
         }
+        if args.registry_refresh.is_zero() {
+            return Err("--registry-refresh must be longer than 0s".into());
+        }
         Ok(Self {
             models: args.models.clone(),
+            database: args
+                .database
+                .clone()
+                .unwrap_or_else(|| format!("sqlite:{}", state_dir.join("registry.db").display())),
+            artifacts: args.artifacts.clone().unwrap_or_else(|| state_dir.join("artifacts")),
+            registry_refresh: args.registry_refresh,
             limits: ServerLimits::from(&args.grpc),
             batching: BatchConfig {
                 max_batch: positive("--max-batch", args.max_batch)?,
@@ -133,6 +162,19 @@ mod tests {
         assert_eq!((m.name.as_str(), m.dir.to_str()), ("duck", Some("/models/duck")));
         assert!("duck".parse::<ModelArg>().unwrap_err().contains("NAME=DIR"));
         assert!("duck@2=/m".parse::<ModelArg>().unwrap_err().contains("may hold only"));
+    }
+
+    #[test]
+    fn the_state_folder_follows_the_environment() {
+        let env = |pairs: &'static [(&'static str, &'static str)]| {
+            move |key: &str| pairs.iter().find(|(k, _)| *k == key).map(|(_, v)| v.to_string())
+        };
+        assert_eq!(
+            default_state_dir(env(&[("PR3_STATE_DIR", "/srv/pr3"), ("HOME", "/root")])),
+            PathBuf::from("/srv/pr3")
+        );
+        assert_eq!(default_state_dir(env(&[("XDG_STATE_HOME", "/x"), ("HOME", "/root")])), PathBuf::from("/x/pr3"));
+        assert_eq!(default_state_dir(env(&[("HOME", "/home/op")])), PathBuf::from("/home/op/.local/state/pr3"));
         assert!("=/m".parse::<ModelArg>().unwrap_err().contains("empty"));
         assert!("duck=".parse::<ModelArg>().unwrap_err().contains("folder"));
     }

@@ -124,3 +124,37 @@ impl From<&ServedModel> for proto::ServedModel {
         }
     }
 }
+
+fn timestamp(ms: i64) -> prost_types::Timestamp {
+    prost_types::Timestamp { seconds: ms.div_euclid(1000), nanos: (ms.rem_euclid(1000) * 1_000_000) as i32 }
+}
+
+/// A registry version as the API shows it.
+pub fn model_version_to_proto(version: pr3_store::ModelVersion, served: bool) -> proto::ModelVersion {
+    let lineage = version.lineage;
+    proto::ModelVersion {
+        name: version.name,
+        version: version.version,
+        artifact_sha256: version.artifact_sha256,
+        lineage: Some(proto::ModelLineage {
+            object: lineage.object,
+            dataset_revision: lineage.dataset_revision,
+            config_json: lineage.config_json,
+            metrics_json: lineage.metrics_json,
+            code_version: lineage.code_version,
+            source: lineage.source,
+        }),
+        created_at: Some(timestamp(version.created_at_ms)),
+        served,
+    }
+}
+
+/// An alias as the API shows it.
+pub fn alias_to_proto(alias: pr3_store::Alias) -> proto::ModelAlias {
+    proto::ModelAlias {
+        name: alias.name,
+        alias: alias.alias,
+        version: alias.version,
+        updated_at: Some(timestamp(alias.updated_at_ms)),
+    }
+}

@@ -28,12 +28,15 @@ pub enum PoseError {
     /// A `--model` folder could not be loaded or warmed up.
     #[error("cannot serve model {name} from {}: {source}", dir.display())]
     ModelLoad { name: String, dir: PathBuf, source: pr3_net::NetError },
-    /// Two models under one reference.
-    #[error("model {reference} is already served")]
-    DuplicateModel { reference: String },
-    /// A model folder's files could not be read.
-    #[error("{}: {source}", path.display())]
-    Io { path: PathBuf, source: std::io::Error },
+    /// A folder to register does not load or warm up: nothing was registered.
+    #[error("cannot serve model {name}: {reason}")]
+    FolderUnloadable { name: String, reason: String },
+    /// The version an alias was to point at does not load: the alias did not move.
+    #[error("{alias} {still}: version {version} does not load: {reason}")]
+    AliasTargetUnloadable { alias: String, version: u32, still: String, reason: String },
+    /// The registry or artifact store refused or failed.
+    #[error(transparent)]
+    Store(#[from] pr3_store::StoreError),
     /// A thread could not be started.
     #[error("cannot start the inference thread of model {model}: {source}")]
     Thread { model: String, source: std::io::Error },
@@ -55,13 +58,30 @@ impl From<PoseError> for Status {
             PoseError::QueueFull { .. } => status::resource_exhausted(error.to_string()),
             PoseError::DeadlineInQueue { .. } => status::deadline_exceeded(error.to_string()),
             PoseError::InferenceStopped { .. } => status::unavailable(error.to_string()),
+            PoseError::FolderUnloadable { reason, .. } => {
+                status::invalid_argument("folder", format!("not a servable model folder: {reason}"))
+            }
+            PoseError::AliasTargetUnloadable { alias, .. } => {
+                status::failed_precondition("MODEL_DOES_NOT_LOAD", alias, error.to_string())
+            }
+            PoseError::Store(store) => store_status(store, &error),
             PoseError::Inference { .. }
             | PoseError::ModelLoad { .. }
-            | PoseError::DuplicateModel { .. }
-            | PoseError::Io { .. }
             | PoseError::Thread { .. }
             | PoseError::Worker { .. }
             | PoseError::Serve(_) => status::internal("estimating a pose", &error),
         }
+    }
+}
+
+fn store_status(store: &pr3_store::StoreError, error: &PoseError) -> Status {
+    use pr3_store::StoreError;
+    match store {
+        StoreError::NotFound { kind, name } => status::not_found(kind, name, "not in the model registry"),
+        StoreError::AlreadyExists { .. } => Status::already_exists(store.to_string()),
+        StoreError::FailedPrecondition(message) => status::failed_precondition("REGISTRY", "", message.clone()),
+        StoreError::Invalid { field, reason } => status::invalid_argument(field, reason.clone()),
+        StoreError::Unavailable(message) => status::unavailable(message.clone()),
+        StoreError::Internal { .. } => status::internal("using the model registry", error),
     }
 }

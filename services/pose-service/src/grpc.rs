@@ -1,8 +1,8 @@
 //! `pr3.v1.PoseService`: decode the request, call the pipeline, encode the answer.
 
 use crate::error::PoseError;
-use crate::models::ModelTable;
 use crate::pipeline::{Pipeline, PoseRequest};
+use crate::serving::Models;
 use pr3_grpc::Deadline;
 use pr3_proto::v1 as proto;
 use pr3_proto::v1::pose_service_server::PoseService;
@@ -10,12 +10,12 @@ use std::sync::Arc;
 use tonic::{Request, Response, Status};
 
 pub struct PoseApi {
-    models: Arc<ModelTable>,
+    models: Arc<Models>,
     pipeline: Arc<Pipeline>,
 }
 
 impl PoseApi {
-    pub fn new(models: Arc<ModelTable>, pipeline: Arc<Pipeline>) -> Self {
+    pub fn new(models: Arc<Models>, pipeline: Arc<Pipeline>) -> Self {
         Self { models, pipeline }
     }
 }
@@ -34,7 +34,7 @@ impl PoseService for PoseApi {
                 PoseError::InvalidField { field: "model", reason: "is empty: name a served model".into() }.into()
             );
         }
-        let model = self.models.resolve(&request.model)?;
+        let model = self.models.resolve(&request.model).await?;
         let request = PoseRequest::try_from(request)?;
         let answer = self.pipeline.estimate(model, request, deadline).await?;
         tracing::debug!(outcome = ?answer.outcome, batch = answer.batch_size, elapsed = ?answer.elapsed, "estimated");
@@ -45,7 +45,7 @@ impl PoseService for PoseApi {
         &self,
         _: Request<proto::ListServedModelsRequest>,
     ) -> Result<Response<proto::ListServedModelsResponse>, Status> {
-        let models = self.models.list().iter().map(|m| proto::ServedModel::from(m.as_ref())).collect();
+        let models = self.models.table.list().iter().map(|m| proto::ServedModel::from(m.as_ref())).collect();
         Ok(Response::new(proto::ListServedModelsResponse { models }))
     }
 }

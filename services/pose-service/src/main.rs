@@ -8,7 +8,8 @@ use pose_service::{Config, PoseServiceArgs};
 async fn main() -> Result<()> {
     let args = PoseServiceArgs::parse();
     pr3_grpc::init_tracing(&args.grpc.log_filter).map_err(anyhow::Error::msg)?;
-    let config = Config::try_from(&args).map_err(anyhow::Error::msg)?;
+    let state_dir = pose_service::config::default_state_dir(|key| std::env::var(key).ok());
+    let config = Config::from_args(&args, &state_dir).map_err(anyhow::Error::msg)?;
     let listener = tokio::net::TcpListener::bind(args.grpc.listen)
         .await
         .with_context(|| format!("cannot listen on {}", args.grpc.listen))?;

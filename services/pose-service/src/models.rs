@@ -2,11 +2,8 @@
 //! own inference thread, looked up by `NAME` (newest version) or `NAME@VERSION`.
 
 use crate::batcher::{BatchConfig, Batcher};
-use crate::config::ModelArg;
 use crate::error::PoseError;
-use pr3_net::checkpoint::WEIGHTS_FILE;
 use pr3_net::{Aligner, Model, NetConfig};
-use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
 use std::fmt;
 use std::sync::{Arc, RwLock};
@@ -48,50 +45,136 @@ impl ServedModel {
     }
 }
 
-/// Every served model, by name and version.
+/// Every served model, by name and version, and what the bare name and the
+/// aliases point at.
 #[derive(Default)]
 pub struct ModelTable {
     models: RwLock<BTreeMap<String, BTreeMap<u32, Arc<ServedModel>>>>,
+    /// `NAME@ALIAS` → version, as the registry said at the last sync.
+    aliases: RwLock<BTreeMap<(String, String), u32>>,
+    /// The version a bare `NAME` means on this server (`--model NAME=DIR`);
+    /// without a pin, the newest served version.
+    pins: RwLock<BTreeMap<String, u32>>,
+}
+
+/// What a request's `model` names.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum ModelSelector {
+    /// `NAME`: the pinned or newest version.
+    Newest(String),
+    /// `NAME@VERSION`.
+    Version(String, u32),
+    /// `NAME@ALIAS`.
+    Alias(String, String),
+}
+
+impl ModelSelector {
+    /// Parses `NAME`, `NAME@VERSION` or `NAME@ALIAS`.
+    pub fn parse(asked: &str) -> Result<Self, PoseError> {
+        let invalid = |reason: String| PoseError::InvalidField { field: "model", reason };
+        let (name, suffix) = match asked.split_once('@') {
+            None => (asked, None),
+            Some((name, suffix)) => (name, Some(suffix)),
+        };
+        pr3_store::registry::validate_name("model", name).map_err(|e| invalid(format!("{asked:?}: {e}")))?;
+        Ok(match suffix {
+            None => Self::Newest(name.into()),
+            Some(s) if !s.is_empty() && s.chars().all(|c| c.is_ascii_digit()) => match s.parse() {
+                Ok(version) => Self::Version(name.into(), version),
+                Err(_) => return Err(invalid(format!("{asked:?}: version {s} is out of range"))),
+            },
+            Some(alias) => {
+                pr3_store::registry::validate_alias(alias).map_err(|e| invalid(format!("{asked:?}: {e}")))?;
+                Self::Alias(name.into(), alias.into())
+            }
+        })
+    }
+
+    /// The model name.
+    pub fn name(&self) -> &str {
+        match self {
+            Self::Newest(name) | Self::Version(name, _) | Self::Alias(name, _) => name,
+        }
+    }
+}
+
+fn read<T>(lock: &RwLock<T>) -> std::sync::RwLockReadGuard<'_, T> {
+    lock.read().unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+fn write<T>(lock: &RwLock<T>) -> std::sync::RwLockWriteGuard<'_, T> {
+    lock.write().unwrap_or_else(|poisoned| poisoned.into_inner())
 }
 
 impl ModelTable {
-    /// Adds a model; a second model under the same name and version is refused.
-    pub fn insert(&self, model: ServedModel) -> Result<(), PoseError> {
-        let mut models = self.models.write().unwrap_or_else(|poisoned| poisoned.into_inner());
+    /// Adds a model (replacing nothing: a version already served stays).
+    pub fn insert(&self, model: ServedModel) -> Arc<ServedModel> {
+        let mut models = write(&self.models);
         let versions = models.entry(model.reference.name.clone()).or_default();
-        if versions.contains_key(&model.reference.version) {
-            return Err(PoseError::DuplicateModel { reference: model.reference.to_string() });
-        }
-        versions.insert(model.reference.version, Arc::new(model));
-        Ok(())
+        Arc::clone(versions.entry(model.reference.version).or_insert_with(|| Arc::new(model)))
     }
 
-    /// The model `asked` names: `NAME` (its newest version) or `NAME@VERSION`.
-    pub fn resolve(&self, asked: &str) -> Result<Arc<ServedModel>, PoseError> {
-        let models = self.models.read().unwrap_or_else(|poisoned| poisoned.into_inner());
-        let (name, version) = match asked.split_once('@') {
-            None => (asked, None),
-            Some((name, version)) => match version.parse::<u32>() {
-                Ok(v) => (name, Some(v)),
-                Err(_) => {
-                    return Err(PoseError::InvalidField {
-                        field: "model",
-                        reason: format!("{asked:?}: the version after '@' must be a whole number"),
-                    })
-                }
-            },
-        };
-        let found = models.get(name).and_then(|versions| match version {
-            None => versions.values().next_back(),
-            Some(v) => versions.get(&v),
-        });
-        found.cloned().ok_or_else(|| PoseError::ModelNotFound { asked: asked.into(), served: describe(&models) })
+    /// Stops serving a version (requests holding it finish).
+    pub fn remove(&self, name: &str, version: u32) {
+        let mut models = write(&self.models);
+        if let Some(versions) = models.get_mut(name) {
+            versions.remove(&version);
+            if versions.is_empty() {
+                models.remove(name);
+            }
+        }
+    }
+
+    /// Whether `name@version` is loaded.
+    pub fn contains(&self, name: &str, version: u32) -> bool {
+        read(&self.models).get(name).is_some_and(|v| v.contains_key(&version))
+    }
+
+    /// Makes a bare `name` mean `version` on this server.
+    pub fn pin(&self, name: &str, version: u32) {
+        write(&self.pins).insert(name.into(), version);
+    }
+
+    /// Replaces the alias map with the registry's.
+    pub fn set_aliases(&self, aliases: impl IntoIterator<Item = ((String, String), u32)>) {
+        *write(&self.aliases) = aliases.into_iter().collect();
+    }
+
+    /// Points one alias at `version`.
+    pub fn set_alias(&self, name: &str, alias: &str, version: u32) {
+        write(&self.aliases).insert((name.into(), alias.into()), version);
+    }
+
+    /// Forgets one alias.
+    pub fn remove_alias(&self, name: &str, alias: &str) {
+        write(&self.aliases).remove(&(name.to_owned(), alias.to_owned()));
+    }
+
+    /// The version `selector` means now, if this server knows one.
+    pub fn version_for(&self, selector: &ModelSelector) -> Option<u32> {
+        match selector {
+            ModelSelector::Version(_, version) => Some(*version),
+            ModelSelector::Alias(name, alias) => read(&self.aliases).get(&(name.clone(), alias.clone())).copied(),
+            ModelSelector::Newest(name) => read(&self.pins)
+                .get(name)
+                .copied()
+                .or_else(|| read(&self.models).get(name).and_then(|v| v.keys().next_back().copied())),
+        }
+    }
+
+    /// The served model `name@version`.
+    pub fn get(&self, name: &str, version: u32) -> Option<Arc<ServedModel>> {
+        read(&self.models).get(name).and_then(|v| v.get(&version)).cloned()
     }
 
     /// Every served model, by name then version.
     pub fn list(&self) -> Vec<Arc<ServedModel>> {
-        let models = self.models.read().unwrap_or_else(|poisoned| poisoned.into_inner());
-        models.values().flat_map(|versions| versions.values().cloned()).collect()
+        read(&self.models).values().flat_map(|versions| versions.values().cloned()).collect()
+    }
+
+    /// What is served, in words, for a NOT_FOUND's message.
+    pub fn describe(&self) -> String {
+        describe(&read(&self.models))
     }
 }
 
@@ -109,26 +192,27 @@ fn describe(models: &BTreeMap<String, BTreeMap<u32, Arc<ServedModel>>>) -> Strin
     names.join(", ")
 }
 
-/// Loads a `pr3 train` model folder as version 1 of its name, warms its network up
-/// and starts its inference thread; off the async threads.
-pub async fn load_folder(spec: &ModelArg, batching: &BatchConfig) -> Result<ServedModel, PoseError> {
-    let spec = spec.clone();
+/// Loads the model folder `dir` as `reference`, warms its network up and starts
+/// its inference thread; off the async threads. Nothing is served when any step
+/// fails.
+pub async fn load_folder(
+    reference: ModelRef,
+    dir: &std::path::Path,
+    batching: &BatchConfig,
+) -> Result<ServedModel, PoseError> {
+    let dir = dir.to_owned();
     let batching = *batching;
     tokio::task::spawn_blocking(move || {
-        let load_error = |source| PoseError::ModelLoad { name: spec.name.clone(), dir: spec.dir.clone(), source };
-        let model = Model::load(&spec.dir, tch::Device::Cpu).map_err(load_error)?;
+        let load_error = |source| PoseError::ModelLoad { name: reference.to_string(), dir: dir.clone(), source };
+        let model = Model::load(&dir, tch::Device::Cpu).map_err(load_error)?;
         model.network.warm_up().map_err(load_error)?;
-        let weights = spec.dir.join(WEIGHTS_FILE);
-        let bytes = std::fs::read(&weights).map_err(|source| PoseError::Io { path: weights.clone(), source })?;
-        let id = format!("sha256:{:x}", Sha256::digest(&bytes));
-        let reference = ModelRef { name: spec.name.clone(), version: 1, id };
         let Model { checkpoint, network, aligner } = model;
         let batcher = Batcher::start(reference.to_string(), network, batching)?;
         Ok(ServedModel {
             reference,
             object: checkpoint.dataset.clone(),
             native_size: checkpoint.native_size,
-            source: spec.dir.display().to_string(),
+            source: dir.display().to_string(),
             net_config: checkpoint.net,
             batcher,
             aligner: aligner.map(Arc::new),

@@ -22,6 +22,7 @@ impl Service {
         let mut child = Command::new(env!("CARGO_BIN_EXE_pose-service"))
             .args(["--listen", "127.0.0.1:0", "--model", &format!("toy={}", model.display())])
             .env("PR3_LOG", "warn")
+            .env("PR3_STATE_DIR", model.with_file_name("state"))
             .stdout(Stdio::piped())
             .spawn()
             .expect("pose-service starts");

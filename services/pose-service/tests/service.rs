@@ -141,10 +141,8 @@ async fn bad_input_gets_a_status_that_names_the_field_and_the_service_keeps_serv
     assert_eq!((info.resource_type.as_str(), info.resource_name.as_str()), ("model", "duck"));
     assert!(status.message().contains("toy@1"), "names what is served: {}", status.message());
     assert_eq!(client.estimate_pose(request("toy@2", good.clone())).await.unwrap_err().code(), Code::NotFound);
-    assert_eq!(
-        client.estimate_pose(request("toy@latest", good.clone())).await.unwrap_err().code(),
-        Code::InvalidArgument
-    );
+    assert_eq!(client.estimate_pose(request("toy@production", good.clone())).await.unwrap_err().code(), Code::NotFound);
+    assert_eq!(client.estimate_pose(request("toy@", good.clone())).await.unwrap_err().code(), Code::InvalidArgument);
 
     let mut negative = request("toy", good.clone());
     negative.window =
@@ -204,8 +202,9 @@ async fn a_call_past_its_deadline_is_answered_deadline_exceeded() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_model_folder_that_does_not_load_ends_the_service_with_its_path() {
     let missing = std::path::PathBuf::from("/nonexistent/pr3-model");
-    let server =
-        spawn(pose_service::Config::new(vec![pose_service::ModelArg { name: "ghost".into(), dir: missing }])).await;
+    let state = tempfile::tempdir().unwrap();
+    let models = vec![pose_service::ModelArg { name: "ghost".into(), dir: missing }];
+    let server = spawn(pose_service::Config::new(models, state.path())).await;
     let ended = tokio::time::timeout(Duration::from_secs(30), server.task).await.unwrap().unwrap();
     let message = ended.unwrap_err().to_string();
     assert!(message.contains("ghost") && message.contains("/nonexistent/pr3-model"), "{message}");

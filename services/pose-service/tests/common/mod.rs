@@ -34,16 +34,21 @@ pub fn toy(test: usize) -> Toy {
     let data = dir.path().join("toy");
     pr3_synth::toy::write_toy_dataset(&data, 2, test, 9).unwrap();
     let model = dir.path().join("model");
-    let dataset = pr3_synth::Dataset::load(&data).unwrap();
-    let mut cfg = pr3_train::TrainConfig::preset(pr3_train::Preset::Quick, pr3_train::Ablation::default(), 1);
+    train_toy(&data, 1, &model);
+    Toy { dir, data, model }
+}
+
+/// Trains the toy model (no steps) with `seed` into `out`: another seed, other weights.
+pub fn train_toy(data: &Path, seed: u64, out: &Path) {
+    let dataset = pr3_synth::Dataset::load(data).unwrap();
+    let mut cfg = pr3_train::TrainConfig::preset(pr3_train::Preset::Quick, pr3_train::Ablation::default(), seed);
     cfg.net.input_width = 64;
     cfg.net.input_height = 48;
     cfg.synthesis = pr3_synth::SynthConfig::extended(64, 48);
     cfg.epochs = 0;
     cfg.ssf = false;
     cfg.val_samples = 4;
-    pr3_train::train(&dataset, &cfg, tch::Device::Cpu, &model).unwrap();
-    Toy { dir, data, model }
+    pr3_train::train(&dataset, &cfg, tch::Device::Cpu, out).unwrap();
 }
 
 /// A running in-process server; dropping `stop` (or sending on it) drains it.
@@ -78,7 +83,7 @@ pub async fn spawn(config: Config) -> Running {
 
 /// A config that serves the toy model as `toy`.
 pub fn toy_config(toy: &Toy) -> Config {
-    Config::new(vec![ModelArg { name: "toy".into(), dir: toy.model.clone() }])
+    Config::new(vec![ModelArg { name: "toy".into(), dir: toy.model.clone() }], &toy.dir.path().join("state"))
 }
 
 /// Waits (bounded) until the health service reports SERVING.
