@@ -140,7 +140,10 @@ pub fn train(args: TrainArgs) -> Result<()> {
         cfg.net.input_height,
         cfg.net.head
     );
-    let report = pr3_train::train(&dataset, &cfg, device, &args.out).context("training failed")?;
+    let progress = crate::progress::TerminalProgress::new();
+    let cancel = pr3_train::CancelToken::new();
+    let hooks = pr3_train::Hooks { progress: &progress, cancel: &cancel };
+    let report = pr3_train::train(&dataset, &cfg, device, &args.out, hooks).context("training failed")?;
     eprintln!(
         "wrote {} in {:.0} s (supervised {:.0} s, fine-tuning {:.0} s, waited {:.1} s for data)",
         args.out.display(),
@@ -328,7 +331,10 @@ pub fn calibrate(model: &Path, dataset: &Path, images: usize) -> Result<()> {
     let dir = model.join(pr3_net::checkpoint::TEMPLATE_DIR);
     let template = pr3_align::Template::load(&dir, checkpoint.net.symmetry_order, &align)
         .context("cannot load the model's template")?;
-    let (align, _) = pr3_train::calibrate::calibrate_parallax(&dataset, &template, &align, images, true)?;
+    let progress = crate::progress::TerminalProgress::new();
+    let cancel = pr3_train::CancelToken::new();
+    let hooks = pr3_train::Hooks { progress: &progress, cancel: &cancel };
+    let (align, _) = pr3_train::calibrate::calibrate_parallax(hooks, &dataset, &template, &align, images, true)?;
     checkpoint.align = Some(align);
     pr3_net::checkpoint::write_config(model, &checkpoint).context("cannot rewrite the model config")?;
     Ok(())

@@ -3,6 +3,7 @@
 
 mod bench;
 mod commands;
+mod progress;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;

@@ -69,7 +69,7 @@ fn untrained_model(data: &Path, out: &Path) {
     cfg.epochs = 0;
     cfg.ssf = false;
     cfg.val_samples = 4;
-    pr3_train::train(&dataset, &cfg, tch::Device::Cpu, out).unwrap();
+    pr3_train::train(&dataset, &cfg, tch::Device::Cpu, out, pr3_train::silent()).unwrap();
 }
 
 #[test]

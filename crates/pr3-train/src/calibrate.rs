@@ -1,6 +1,7 @@
 //! Calibrating the template alignment on the unlabeled images: the parallax
 //! gradient of the object (see `pr3_align::fit_parallax`).
 
+use crate::progress::{Hooks, TrainEvent};
 use crate::TrainError;
 use image::RgbImage;
 use pr3_align::{
@@ -9,7 +10,6 @@ use pr3_align::{
 };
 use pr3_synth::dataset::read_image;
 use pr3_synth::Dataset;
-use std::io::IsTerminal;
 use std::time::Instant;
 
 /// The data set's annotated view as a template; fails before any training when it
@@ -25,6 +25,7 @@ pub fn template_for(dataset: &Dataset, cfg: &AlignConfig) -> Result<Template, Tr
 /// angle (`pr3_align::angle_from_asymmetry_for`) unless `part` says; prints what it
 /// found.
 pub fn view_dependent_alignment(
+    hooks: Hooks<'_>,
     dataset: &Dataset,
     cfg: &AlignConfig,
     auto_weight: bool,
@@ -40,7 +41,7 @@ pub fn view_dependent_alignment(
     let angle_weight = if auto_weight { angle_weight_for(&ambiguity) } else { cfg.angle_weight };
     let angle_from_asymmetry = part.unwrap_or_else(|| angle_from_asymmetry_for(&ambiguity));
     let has_part = template.asymmetric().is_some();
-    eprintln!(
+    hooks.note(format!(
         "alignment: the annotated view matches itself turned {:.0}° with ZNCC {:.3}: angle weight {angle_weight:.3}{}",
         ambiguity.angle_off_deg,
         ambiguity.score,
@@ -49,15 +50,16 @@ pub fn view_dependent_alignment(
             (true, false) => ", but no part breaks its silhouette's symmetry: the angle from the whole view",
             (false, _) => "",
         }
-    );
+    ));
     Ok(AlignConfig { angle_weight, angle_from_asymmetry, ..*cfg })
 }
 
 /// Fits the parallax on up to `max_images` unlabeled images, spread over the set,
 /// and, with `offset` and where dataset.json gives the scene's heights, its offset
-/// (`pr3_align::fit_reference_offset`); returns `cfg` with it. Prints a line per tenth of the work.
+/// (`pr3_align::fit_reference_offset`); returns `cfg` with it, reporting its progress and findings to `hooks`.
 /// Where the asymmetric part decides the angle, also that part's height (`part_height`).
 pub fn calibrate_parallax(
+    hooks: Hooks<'_>,
     dataset: &Dataset,
     template: &Template,
     cfg: &AlignConfig,
@@ -65,7 +67,7 @@ pub fn calibrate_parallax(
     offset: bool,
 ) -> Result<(AlignConfig, Option<ParallaxFit>), TrainError> {
     let cfg = &AlignConfig {
-        parallax: ParallaxModel { asymmetric_offset: part_height(dataset, template, cfg)?, ..cfg.parallax },
+        parallax: ParallaxModel { asymmetric_offset: part_height(hooks, dataset, template, cfg)?, ..cfg.parallax },
         ..*cfg
     };
     let paths = &dataset.unlabeled;
@@ -76,13 +78,11 @@ pub fn calibrate_parallax(
     let images =
         paths.iter().step_by(stride).map(|p| Ok(read_image(p)?.to_rgb8())).collect::<Result<Vec<_>, TrainError>>()?;
     let started = Instant::now();
-    let lines = !std::io::stderr().is_terminal();
     let fit = fit_parallax(template, &images, cfg, |done, total| {
-        if (lines && done % (total / 10).max(1) == 0) || (!lines && done == total) {
-            eprintln!("parallax: first alignment {done}/{total} unlabeled images");
-        }
+        hooks.progress.report(TrainEvent::Calibrating { done, total })
     });
-    eprintln!(
+    hooks.cancel.check()?;
+    hooks.note(format!(
         "parallax: gamma ({:.2e}, {:.2e}) per px from {}/{} images, mean ZNCC of the object's pixels {:.4} -> {:.4}, {:.0} s",
         fit.model.gamma[0],
         fit.model.gamma[1],
@@ -91,11 +91,11 @@ pub fn calibrate_parallax(
         fit.score_flat,
         fit.score_fitted,
         started.elapsed().as_secs_f64()
-    );
+    ));
     let reference = if offset {
-        fit_offset(dataset, template, &fit, &images)?
+        fit_offset(hooks, dataset, template, &fit, &images)?
     } else {
-        eprintln!("parallax: no offset (switched off)");
+        hooks.note(format!("parallax: no offset (switched off)"));
         None
     };
     let model = ParallaxModel {
@@ -106,49 +106,57 @@ pub fn calibrate_parallax(
     Ok((AlignConfig { parallax: model, ..*cfg }, Some(ParallaxFit { model, reference, ..fit })))
 }
 
-/// The parallax offset for `fit` from the scene's heights, printed; `None`, and
+/// The parallax offset for `fit` from the scene's heights, reported; `None`, and
 /// why, where there is none to fit.
 fn fit_offset(
+    hooks: Hooks<'_>,
     dataset: &Dataset,
     template: &Template,
     fit: &ParallaxFit,
     images: &[RgbImage],
 ) -> Result<Option<ReferenceFit>, TrainError> {
     let Some(heights) = scene_heights(dataset)? else {
-        eprintln!(
+        hooks.note(format!(
             "parallax: no offset (dataset.json gives no camera height, object height and reference point height): \
              off the optical axis a tall object is found displaced outward"
-        );
+        ));
         return Ok(None);
     };
     let fitted = template.clone().with_parallax(fit.model);
     let aligned: Vec<_> = fit.aligned.iter().map(|&(i, pose)| (&images[i], pose)).collect();
     let Some(r) = fit_reference_offset(&fitted, &aligned, &heights) else {
-        eprintln!("parallax: no offset (no template cell's height could be fitted)");
+        hooks.note(format!("parallax: no offset (no template cell's height could be fitted)"));
         return Ok(None);
     };
     let anchor = match r.anchor {
         Anchor::Top => "the highest cell at the object's top",
         Anchor::Middle => "cells in the middle of platform to top (too few fitted to find the top)",
     };
-    eprintln!(
+    hooks.note(format!(
         "parallax: offset {:.4}, {anchor} ({}/{} template cells fitted, {:.4} to {:.4}; \
          object top {:.4}, platform {:.4} from the reference point)",
         r.offset, r.cells_used, r.cells, r.lowest_cell, r.highest_cell, r.top_parallax, r.platform_parallax
-    );
+    ));
     Ok(Some(r))
 }
 
 /// Where the alignment decides the angle from the template's asymmetric part: that
 /// part's parallax height from the annotated keypoints on it and their heights in
-/// dataset.json (`pr3_align::asymmetric_part_height`), printed; `None`, and why,
+/// dataset.json (`pr3_align::asymmetric_part_height`), reported; `None`, and why,
 /// where there is none.
-fn part_height(dataset: &Dataset, template: &Template, cfg: &AlignConfig) -> Result<Option<f64>, TrainError> {
+fn part_height(
+    hooks: Hooks<'_>,
+    dataset: &Dataset,
+    template: &Template,
+    cfg: &AlignConfig,
+) -> Result<Option<f64>, TrainError> {
     if !cfg.angle_from_asymmetry {
         return Ok(None);
     }
     let Some(heights) = scene_heights(dataset)? else {
-        eprintln!("alignment: the asymmetric part follows the parallax model (dataset.json gives no scene heights)");
+        hooks.note(format!(
+            "alignment: the asymmetric part follows the parallax model (dataset.json gives no scene heights)"
+        ));
         return Ok(None);
     };
     let keypoints: Vec<([f64; 2], f64)> = dataset
@@ -160,10 +168,10 @@ fn part_height(dataset: &Dataset, template: &Template, cfg: &AlignConfig) -> Res
         .collect();
     let height = asymmetric_part_height(template, &keypoints, &heights);
     match height {
-        Some(h) => eprintln!("alignment: the angle from the asymmetric part, its parallax height {h:.4} from the keypoints on it"),
-        None => eprintln!(
+        Some(h) => hooks.note(format!("alignment: the angle from the asymmetric part, its parallax height {h:.4} from the keypoints on it")),
+        None => hooks.note(format!(
             "alignment: the angle from the asymmetric part, which follows the parallax model (no keypoint with a height in dataset.json lies on it)"
-        ),
+        )),
     }
     Ok(height)
 }

@@ -11,6 +11,9 @@ pub enum TrainError {
     Torch(#[from] tch::TchError),
     #[error("{0}")]
     Invalid(String),
+    /// The caller cancelled the training ([`crate::progress::CancelToken`]).
+    #[error("training cancelled")]
+    Cancelled,
     #[error("{}: {source}", path.display())]
     Io { path: std::path::PathBuf, source: std::io::Error },
 }

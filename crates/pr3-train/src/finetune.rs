@@ -9,7 +9,7 @@
 
 use crate::batch::Batch;
 use crate::config::TrainConfig;
-use crate::progress::EpochProgress;
+use crate::progress::{Hooks, Stage, TrainEvent};
 use crate::schedule::learning_rate;
 use crate::shift::translate;
 use crate::trainer::{combine, supervised_terms, FINETUNE_OFFSET};
@@ -30,7 +30,9 @@ pub fn load_unlabeled(dataset: &Dataset, net: &NetConfig) -> Result<Vec<GrayFram
 }
 
 /// Runs the fine-tuning epochs; returns the last step's loss.
+#[allow(clippy::too_many_arguments)] // the training state, passed down from train()
 pub fn finetune(
+    hooks: Hooks<'_>,
     net: &Pr3Net,
     vs: &nn::VarStore,
     awl: &AdaptiveWeights,
@@ -43,6 +45,7 @@ pub fn finetune(
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x55f);
     let steps_per_epoch = (cfg.finetune_samples / cfg.batch_size as u64).max(1) as usize;
     let total = steps_per_epoch * cfg.finetune_epochs;
+    let started = std::time::Instant::now();
     let heatmap_head = net.config().head == PoseHead::Heatmap;
     let symmetry = net.config().symmetry_order;
     let max_shift =
@@ -52,9 +55,11 @@ pub fn finetune(
     for epoch in 0..cfg.finetune_epochs {
         let first = FINETUNE_OFFSET + epoch as u64 * cfg.finetune_samples;
         let mut stream = SampleStream::start(Arc::clone(synth), first, cfg.finetune_samples, cfg.workers, 64);
-        let mut progress = EpochProgress::start("fine-tune", epoch, cfg.finetune_epochs, steps_per_epoch as u64);
+        let (stage, epochs, steps) = (Stage::FineTuning, cfg.finetune_epochs, steps_per_epoch as u64);
+        hooks.progress.report(TrainEvent::EpochStarted { stage, epoch, epochs, steps });
         let mut running = 0.0;
         for i in 0..steps_per_epoch {
+            hooks.cancel.check()?;
             let samples: Vec<_> = stream.by_ref().take(cfg.batch_size).collect();
             let labeled = Batch::new(&samples, device);
             let picked: Vec<&GrayFrame> =
@@ -98,15 +103,11 @@ pub fn finetune(
             last = loss.double_value(&[]);
             running += last;
             step += 1;
-            progress.step(running / (i + 1) as f64);
+            let mean_loss = running / (i + 1) as f64;
+            hooks.progress.report(TrainEvent::Step { stage, epoch, epochs, step: i as u64 + 1, steps, mean_loss });
         }
-        progress.finish();
-        eprintln!(
-            "fine-tune epoch {}/{}: loss {:.4}",
-            epoch + 1,
-            cfg.finetune_epochs,
-            running / steps_per_epoch as f64
-        );
+        let (mean_loss, elapsed_s) = (running / steps_per_epoch as f64, started.elapsed().as_secs_f64());
+        hooks.progress.report(TrainEvent::EpochFinished { stage, epoch, epochs, mean_loss, elapsed_s });
     }
     Ok(last)
 }

@@ -17,4 +17,5 @@ pub mod trainer;
 pub use config::{Ablation, Preset, TrainConfig};
 pub use error::TrainError;
 pub use evaluate::{evaluate_test_split, EvalReport};
+pub use progress::{silent, CancelToken, Hooks, Progress, Stage, TrainEvent};
 pub use trainer::{train, TrainReport};

@@ -1,49 +1,106 @@
-//! Progress display: a bar on a terminal; elsewhere (CI, Kubernetes jobs, piped
-//! logs) a plain line every tenth of an epoch, so long runs always show progress.
+//! What training reports as it goes, and how a caller stops it. The library never
+//! prints: the `pr3` CLI turns these events into a progress bar and log lines, the
+//! training service into its job's watch stream.
 
-use indicatif::{ProgressBar, ProgressStyle};
-use std::io::IsTerminal;
-use std::time::Instant;
+use pr3_types::PoseMetrics;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 
-/// Progress of one epoch.
-pub struct EpochProgress {
-    bar: ProgressBar,
-    label: String,
-    steps: u64,
-    done: u64,
-    started: Instant,
-    lines: bool,
+/// The two training stages of the paper.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stage {
+    /// Supervised training on one-to-many synthesis (section III-B).
+    Supervised,
+    /// Semi-supervised fine-tuning with the translation consistency (section III-C).
+    FineTuning,
 }
 
-impl EpochProgress {
-    /// Starts the display for `steps` steps of epoch `epoch` (0-based) of `epochs`.
-    pub fn start(stage: &str, epoch: usize, epochs: usize, steps: u64) -> Self {
-        let label = format!("{stage} epoch {}/{epochs}", epoch + 1);
-        let bar = ProgressBar::new(steps);
-        bar.set_style(
-            ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {per_sec} eta {eta} {msg}")
-                .expect("valid template")
-                .progress_chars("=> "),
-        );
-        bar.set_prefix(label.clone());
-        let lines = !std::io::stderr().is_terminal();
-        Self { bar, label, steps, done: 0, started: Instant::now(), lines }
-    }
-
-    /// Records one finished step with the running loss.
-    pub fn step(&mut self, mean_loss: f64) {
-        self.done += 1;
-        self.bar.inc(1);
-        self.bar.set_message(format!("loss {mean_loss:.4}"));
-        let tenth = (self.steps / 10).max(1);
-        if self.lines && self.done.is_multiple_of(tenth) && self.done < self.steps {
-            let rate = self.done as f64 / self.started.elapsed().as_secs_f64();
-            eprintln!("{}: step {}/{} ({rate:.2} steps/s), loss {mean_loss:.4}", self.label, self.done, self.steps);
+impl Stage {
+    /// A short name for logs: `train`, `fine-tune`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Supervised => "train",
+            Self::FineTuning => "fine-tune",
         }
     }
+}
 
-    /// Clears the bar.
-    pub fn finish(self) {
-        self.bar.finish_and_clear();
+/// One thing training reports.
+#[derive(Clone, Copy, Debug)]
+pub enum TrainEvent<'a> {
+    /// An epoch of `stage` begins: `epoch` (0-based) of `epochs`, `steps` steps.
+    EpochStarted { stage: Stage, epoch: usize, epochs: usize, steps: u64 },
+    /// Step `step` (1-based) of the epoch finished; `mean_loss` is the epoch's so far.
+    Step { stage: Stage, epoch: usize, epochs: usize, step: u64, steps: u64, mean_loss: f64 },
+    /// The epoch finished with mean loss `mean_loss`, `elapsed_s` after its stage began.
+    EpochFinished { stage: Stage, epoch: usize, epochs: usize, mean_loss: f64, elapsed_s: f64 },
+    /// The metrics on the held-back synthetic split.
+    Validation(&'a PoseMetrics),
+    /// The parallax calibration has aligned `done` of `total` unlabeled images.
+    Calibrating { done: usize, total: usize },
+    /// A decision or finding worth a line in a log (the angle weight chosen, the
+    /// parallax fitted, why there is no offset), in words.
+    Note(&'a str),
+}
+
+/// Where training's events go. Called on the training thread: keep it quick.
+pub trait Progress: Send + Sync {
+    fn report(&self, event: TrainEvent<'_>);
+}
+
+/// A sink that drops every event (tests, embedding).
+pub struct Silent;
+
+impl Progress for Silent {
+    fn report(&self, _: TrainEvent<'_>) {}
+}
+
+/// Asks a training to stop: it ends with [`crate::TrainError::Cancelled`] at the
+/// next step (or between calibration stages), writing no model folder. Clones share
+/// one flag.
+#[derive(Clone, Debug, Default)]
+pub struct CancelToken(Arc<AtomicBool>);
+
+impl CancelToken {
+    pub fn new() -> Self {
+        Self::default()
     }
+
+    /// Asks the training to stop.
+    pub fn cancel(&self) {
+        self.0.store(true, Ordering::Relaxed)
+    }
+
+    /// Whether [`Self::cancel`] was called.
+    pub fn is_cancelled(&self) -> bool {
+        self.0.load(Ordering::Relaxed)
+    }
+
+    /// `Err(Cancelled)` once cancelled.
+    pub fn check(&self) -> Result<(), crate::TrainError> {
+        if self.is_cancelled() {
+            return Err(crate::TrainError::Cancelled);
+        }
+        Ok(())
+    }
+}
+
+/// What a training run reports to and listens to.
+#[derive(Clone, Copy)]
+pub struct Hooks<'a> {
+    pub progress: &'a dyn Progress,
+    pub cancel: &'a CancelToken,
+}
+
+impl Hooks<'_> {
+    /// Reports a note in words.
+    pub(crate) fn note(&self, text: String) {
+        self.progress.report(TrainEvent::Note(&text))
+    }
+}
+
+/// No reports, never cancelled.
+pub fn silent() -> Hooks<'static> {
+    static NEVER: std::sync::OnceLock<CancelToken> = std::sync::OnceLock::new();
+    Hooks { progress: &Silent, cancel: NEVER.get_or_init(CancelToken::new) }
 }

@@ -5,7 +5,7 @@ use crate::batch::Batch;
 use crate::calibrate::{calibrate_parallax, template_for, view_dependent_alignment};
 use crate::config::TrainConfig;
 use crate::finetune::{finetune, load_unlabeled};
-use crate::progress::EpochProgress;
+use crate::progress::{Hooks, Stage, TrainEvent};
 use crate::schedule::learning_rate;
 use crate::TrainError;
 use pr3_align::ParallaxFit;
@@ -101,7 +101,16 @@ pub(crate) fn supervised_loss(net: &Pr3Net, awl: &AdaptiveWeights, batch: &Batch
 /// Trains on `dataset` and writes the model folder `out` atomically: everything
 /// goes into a temporary sibling folder that is renamed into place at the end,
 /// so `out` is never half-written.
-pub fn train(dataset: &Dataset, cfg: &TrainConfig, device: Device, out: &Path) -> Result<TrainReport, TrainError> {
+///
+/// Progress and findings go to `hooks.progress`; `hooks.cancel` stops it at the
+/// next step with [`TrainError::Cancelled`], leaving no model folder.
+pub fn train(
+    dataset: &Dataset,
+    cfg: &TrainConfig,
+    device: Device,
+    out: &Path,
+    hooks: Hooks<'_>,
+) -> Result<TrainReport, TrainError> {
     let started = Instant::now();
     if cfg.batch_size == 0 || cfg.train_samples < cfg.batch_size as u64 {
         return Err(TrainError::Invalid(format!(
@@ -113,7 +122,7 @@ pub fn train(dataset: &Dataset, cfg: &TrainConfig, device: Device, out: &Path) -
     let net_cfg = net_config_for(cfg, &synth, dataset.meta.symmetry_order)?;
     // Built before training so that a view that cannot be aligned fails at once.
     let align_cfg = match &cfg.align {
-        Some(a) => Some(view_dependent_alignment(dataset, a, cfg.auto_angle_weight, cfg.angle_from_part)?),
+        Some(a) => Some(view_dependent_alignment(hooks, dataset, a, cfg.auto_angle_weight, cfg.angle_from_part)?),
         None => None,
     };
     let template = align_cfg.as_ref().map(|a| template_for(dataset, a)).transpose()?;
@@ -140,9 +149,11 @@ pub fn train(dataset: &Dataset, cfg: &TrainConfig, device: Device, out: &Path) -
     for epoch in 0..cfg.epochs {
         let first = if cfg.fresh_samples { epoch as u64 * cfg.train_samples } else { 0 };
         let mut stream = SampleStream::start(Arc::clone(&synth), first, cfg.train_samples, cfg.workers, LOOKAHEAD);
-        let mut progress = EpochProgress::start("train", epoch, cfg.epochs, steps_per_epoch as u64);
+        let (stage, epochs, steps) = (Stage::Supervised, cfg.epochs, steps_per_epoch as u64);
+        hooks.progress.report(TrainEvent::EpochStarted { stage, epoch, epochs, steps });
         let mut running = 0.0;
         for i in 0..steps_per_epoch {
+            hooks.cancel.check()?;
             let wait = Instant::now();
             let samples: Vec<_> = stream.by_ref().take(cfg.batch_size).collect();
             data_wait += wait.elapsed();
@@ -153,35 +164,28 @@ pub fn train(dataset: &Dataset, cfg: &TrainConfig, device: Device, out: &Path) -
             last_loss = loss.double_value(&[]);
             running += last_loss;
             step += 1;
-            progress.step(running / (i + 1) as f64);
+            let mean_loss = running / (i + 1) as f64;
+            hooks.progress.report(TrainEvent::Step { stage, epoch, epochs, step: i as u64 + 1, steps, mean_loss });
         }
-        progress.finish();
         epoch_losses.push(running / steps_per_epoch.max(1) as f64);
-        eprintln!(
-            "train epoch {}/{}: loss {:.4}, {:.0} s elapsed",
-            epoch + 1,
-            cfg.epochs,
-            epoch_losses[epoch],
-            started.elapsed().as_secs_f64()
-        );
+        let (mean_loss, elapsed_s) = (epoch_losses[epoch], started.elapsed().as_secs_f64());
+        hooks.progress.report(TrainEvent::EpochFinished { stage, epoch, epochs, mean_loss, elapsed_s });
     }
     let supervised_s = started.elapsed().as_secs_f64();
 
     let last_finetune_loss = if cfg.ssf && cfg.finetune_epochs > 0 {
-        Some(finetune(&net, &vs, &awl, &synth, &unlabeled, cfg, device)?)
+        Some(finetune(hooks, &net, &vs, &awl, &synth, &unlabeled, cfg, device)?)
     } else {
         None
     };
     let finetune_s = started.elapsed().as_secs_f64() - supervised_s;
 
+    hooks.cancel.check()?;
     let validation = validate(&net, &synth, cfg, device)?;
-    eprintln!(
-        "validation ({} synthetic samples): APE {:.2} px, AAE {:.2} deg, SR {:.1} %",
-        validation.n, validation.ape, validation.aae, validation.sr
-    );
+    hooks.progress.report(TrainEvent::Validation(&validation));
     let (align, parallax) = match (&align_cfg, &template) {
         (Some(a), Some(t)) => {
-            let (a, fit) = calibrate_parallax(dataset, t, a, cfg.parallax_images, cfg.reference_offset)?;
+            let (a, fit) = calibrate_parallax(hooks, dataset, t, a, cfg.parallax_images, cfg.reference_offset)?;
             (Some(a), fit)
         }
         _ => (None, None),

@@ -39,11 +39,11 @@ fn short_training_beats_an_untrained_model() {
     let untrained_dir = dir.path().join("untrained");
     let mut untrained_cfg = tiny_config(0);
     untrained_cfg.ssf = false;
-    pr3_train::train(&dataset, &untrained_cfg, Device::Cpu, &untrained_dir).unwrap();
+    pr3_train::train(&dataset, &untrained_cfg, Device::Cpu, &untrained_dir, pr3_train::silent()).unwrap();
     let trained_dir = dir.path().join("trained");
     // 8 epochs, not 4: libtorch's CPU kernels differ between processors, and on an
     // AMD EPYC VM 4 epochs reached only APE 70 against 96 untrained (8: 31.8).
-    let report = pr3_train::train(&dataset, &tiny_config(8), Device::Cpu, &trained_dir).unwrap();
+    let report = pr3_train::train(&dataset, &tiny_config(8), Device::Cpu, &trained_dir, pr3_train::silent()).unwrap();
     assert!(report.last_finetune_loss.is_some(), "fine-tuning ran");
     for file in ["config.json", "model.safetensors", "metrics.json", "template/image.png", "template/mask.png"] {
         assert!(trained_dir.join(file).is_file(), "{file} written");

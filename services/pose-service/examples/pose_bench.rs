@@ -39,6 +39,8 @@ struct Stats {
     p99_ms: f64,
     per_second: f64,
     mean_batch: f64,
+    /// The server's own time (the answer's inference_time), p50.
+    server_p50_ms: Option<f64>,
 }
 
 fn percentile(sorted: &[Duration], q: f64) -> f64 {
@@ -46,9 +48,11 @@ fn percentile(sorted: &[Duration], q: f64) -> f64 {
     sorted[index].as_secs_f64() * 1e3
 }
 
-fn stats(mut latencies: Vec<Duration>, wall: Duration, batches: &[u32]) -> Stats {
+fn stats(mut latencies: Vec<Duration>, wall: Duration, batches: &[u32], mut server: Vec<Duration>) -> Stats {
     latencies.sort();
+    server.sort();
     Stats {
+        server_p50_ms: (!server.is_empty()).then(|| percentile(&server, 0.5)),
         p50_ms: percentile(&latencies, 0.5),
         p99_ms: percentile(&latencies, 0.99),
         per_second: latencies.len() as f64 / wall.as_secs_f64(),
@@ -57,8 +61,9 @@ fn stats(mut latencies: Vec<Duration>, wall: Duration, batches: &[u32]) -> Stats
 }
 
 fn print(label: &str, s: &Stats) {
+    let server = s.server_p50_ms.map(|ms| format!("  server p50 {ms:6.2} ms")).unwrap_or_default();
     println!(
-        "{label:<44} p50 {:7.2} ms  p99 {:7.2} ms  {:6.1} req/s  mean batch {:.2}",
+        "{label:<44} p50 {:7.2} ms  p99 {:7.2} ms  {:6.1} req/s  mean batch {:.2}{server}",
         s.p50_ms, s.p99_ms, s.per_second, s.mean_batch
     );
 }
@@ -90,7 +95,29 @@ fn in_process(args: &Args, images: &[Vec<u8>]) -> Result<Stats> {
         estimator.estimate_one(&decoded)?;
         latencies.push(t.elapsed());
     }
-    Ok(stats(latencies, started.elapsed(), &[1]))
+    let in_process = stats(latencies, started.elapsed(), &[1], Vec::new());
+
+    // Where the time goes: the network alone at batch 1 and batch 8, per image.
+    let model = pr3_net::Model::load(&args.model, tch::Device::Cpu)?;
+    let decoded = images.iter().map(|d| image::load_from_memory(d)).collect::<Result<Vec<_>, _>>()?;
+    let frames: Vec<_> = decoded.iter().map(|d| model.network.frame(d)).collect();
+    for batch in [1usize, 8] {
+        let refs: Vec<_> = (0..batch).map(|i| &frames[i % frames.len()]).collect();
+        model.network.poses(&refs)?;
+        let runs = 40;
+        let t = Instant::now();
+        for _ in 0..runs {
+            model.network.poses(&refs)?;
+        }
+        let per_image = t.elapsed().as_secs_f64() * 1e3 / (runs * batch) as f64;
+        println!("network alone, batch {batch}: {per_image:.2} ms per image");
+    }
+    let t = Instant::now();
+    for d in images {
+        image::load_from_memory(d)?;
+    }
+    println!("decoding alone: {:.2} ms per image", t.elapsed().as_secs_f64() * 1e3 / images.len() as f64);
+    Ok(in_process)
 }
 
 async fn over_grpc(args: &Args, images: &[Vec<u8>], clients: usize, max_batch: usize) -> Result<Stats> {
@@ -129,6 +156,7 @@ async fn over_grpc(args: &Args, images: &[Vec<u8>], clients: usize, max_batch: u
         tasks.push(tokio::spawn(async move {
             let mut latencies = Vec::new();
             let mut batches = Vec::new();
+            let mut server = Vec::new();
             for i in 0..requests {
                 let t = Instant::now();
                 let data = &images[(i + c) % images.len()];
@@ -142,20 +170,24 @@ async fn over_grpc(args: &Args, images: &[Vec<u8>], clients: usize, max_batch: u
                     .into_inner();
                 latencies.push(t.elapsed());
                 batches.push(answer.batch_size);
+                if let Some(d) = answer.inference_time.and_then(|d| Duration::try_from(d).ok()) {
+                    server.push(d);
+                }
             }
-            Ok::<_, tonic::Status>((latencies, batches))
+            Ok::<_, tonic::Status>((latencies, batches, server))
         }));
     }
-    let (mut latencies, mut batches) = (Vec::new(), Vec::new());
+    let (mut latencies, mut batches, mut server_times) = (Vec::new(), Vec::new(), Vec::new());
     for task in tasks {
-        let (l, b) = task.await??;
+        let (l, b, s) = task.await??;
         latencies.extend(l);
         batches.extend(b);
+        server_times.extend(s);
     }
     let wall = started.elapsed();
     let _ = stop.send(());
     server.await??;
-    Ok(stats(latencies, wall, &batches))
+    Ok(stats(latencies, wall, &batches, server_times))
 }
 
 #[tokio::main]

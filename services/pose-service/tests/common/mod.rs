@@ -48,7 +48,7 @@ pub fn train_toy(data: &Path, seed: u64, out: &Path) {
     cfg.epochs = 0;
     cfg.ssf = false;
     cfg.val_samples = 4;
-    pr3_train::train(&dataset, &cfg, tch::Device::Cpu, out).unwrap();
+    pr3_train::train(&dataset, &cfg, tch::Device::Cpu, out, pr3_train::silent()).unwrap();
 }
 
 /// A running in-process server; dropping `stop` (or sending on it) drains it.

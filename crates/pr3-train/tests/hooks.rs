@@ -1,0 +1,102 @@
+//! Training reports through the caller's sink, never prints, and stops when the
+//! caller cancels, leaving no model folder.
+
+use pr3_synth::{toy, Dataset, SynthConfig};
+use pr3_train::{Ablation, CancelToken, Hooks, Preset, Progress, Stage, TrainConfig, TrainError, TrainEvent};
+use std::sync::Mutex;
+
+fn small_config() -> TrainConfig {
+    let mut cfg = TrainConfig::preset(Preset::Quick, Ablation::default(), 4);
+    cfg.net.input_width = 64;
+    cfg.net.input_height = 48;
+    cfg.synthesis = SynthConfig::extended(64, 48);
+    cfg.epochs = 2;
+    cfg.train_samples = 32;
+    cfg.batch_size = 8;
+    cfg.finetune_epochs = 1;
+    cfg.finetune_samples = 16;
+    cfg.val_samples = 8;
+    cfg.workers = 1;
+    cfg
+}
+
+/// Records events in words, and cancels after `cancel_after` steps when set.
+struct Recorder {
+    events: Mutex<Vec<String>>,
+    cancel: CancelToken,
+    cancel_after: Option<u64>,
+}
+
+impl Progress for Recorder {
+    fn report(&self, event: TrainEvent<'_>) {
+        let mut events = self.events.lock().unwrap();
+        let line = match event {
+            TrainEvent::EpochStarted { stage, epoch, steps, .. } => format!("{} {epoch} start {steps}", stage.as_str()),
+            TrainEvent::Step { stage, step, mean_loss, .. } => {
+                assert!(mean_loss.is_finite());
+                format!("{} step {step}", stage.as_str())
+            }
+            TrainEvent::EpochFinished { stage, epoch, .. } => format!("{} {epoch} done", stage.as_str()),
+            TrainEvent::Validation(m) => format!("validation {}", m.n),
+            TrainEvent::Calibrating { .. } => "calibrating".into(),
+            TrainEvent::Note(_) => "note".into(),
+        };
+        events.push(line);
+        let steps = events.iter().filter(|e| e.contains(" step ")).count() as u64;
+        if self.cancel_after.is_some_and(|n| steps >= n) {
+            self.cancel.cancel();
+        }
+    }
+}
+
+#[test]
+fn every_stage_reports_its_epochs_and_steps_in_order() {
+    let dir = tempfile::tempdir().unwrap();
+    toy::write_toy_dataset(&dir.path().join("toy"), 4, 1, 2).unwrap();
+    let dataset = Dataset::load(&dir.path().join("toy")).unwrap();
+    let recorder = Recorder { events: Mutex::default(), cancel: CancelToken::new(), cancel_after: None };
+    let hooks = Hooks { progress: &recorder, cancel: &recorder.cancel };
+    pr3_train::train(&dataset, &small_config(), tch::Device::Cpu, &dir.path().join("model"), hooks).unwrap();
+    let events = recorder.events.into_inner().unwrap();
+    let supervised: Vec<&str> =
+        events.iter().map(String::as_str).filter(|e| e.starts_with(Stage::Supervised.as_str())).collect();
+    assert_eq!(
+        supervised,
+        [
+            "train 0 start 4",
+            "train step 1",
+            "train step 2",
+            "train step 3",
+            "train step 4",
+            "train 0 done",
+            "train 1 start 4",
+            "train step 1",
+            "train step 2",
+            "train step 3",
+            "train step 4",
+            "train 1 done"
+        ]
+    );
+    let position = |prefix: &str| {
+        events.iter().position(|e| e.starts_with(prefix)).unwrap_or_else(|| panic!("{prefix} in {events:?}"))
+    };
+    assert!(position("train 1 done") < position("fine-tune 0 start"));
+    assert!(position("fine-tune 0 done") < position("validation 8"));
+    assert!(position("validation") < position("calibrating"), "the parallax is fitted last");
+    assert!(events.iter().any(|e| e == "note"), "the calibration's findings come as notes");
+}
+
+#[test]
+fn a_cancelled_training_stops_and_writes_no_model() {
+    let dir = tempfile::tempdir().unwrap();
+    toy::write_toy_dataset(&dir.path().join("toy"), 4, 1, 2).unwrap();
+    let dataset = Dataset::load(&dir.path().join("toy")).unwrap();
+    let recorder = Recorder { events: Mutex::default(), cancel: CancelToken::new(), cancel_after: Some(3) };
+    let hooks = Hooks { progress: &recorder, cancel: &recorder.cancel };
+    let out = dir.path().join("model");
+    let result = pr3_train::train(&dataset, &small_config(), tch::Device::Cpu, &out, hooks);
+    assert!(matches!(result, Err(TrainError::Cancelled)), "{result:?}");
+    assert!(!out.exists(), "no model folder after a cancelled training");
+    let steps = recorder.events.into_inner().unwrap().iter().filter(|e| e.contains(" step ")).count();
+    assert_eq!(steps, 3, "it stops at the next step");
+}
