@@ -61,15 +61,7 @@ fn predict_and_eval_refuse_bad_files() {
 
 /// An untrained but complete model folder for the toy data set (no training steps).
 fn untrained_model(data: &Path, out: &Path) {
-    let dataset = pr3_synth::Dataset::load(data).unwrap();
-    let mut cfg = pr3_train::TrainConfig::preset(pr3_train::Preset::Quick, pr3_train::Ablation::default(), 1);
-    cfg.net.input_width = 64;
-    cfg.net.input_height = 48;
-    cfg.synthesis = pr3_synth::SynthConfig::extended(64, 48);
-    cfg.epochs = 0;
-    cfg.ssf = false;
-    cfg.val_samples = 4;
-    pr3_train::train(&dataset, &cfg, tch::Device::Cpu, out, pr3_train::silent()).unwrap();
+    pr3_testkit::untrained_toy_model(data, 1, out)
 }
 
 #[test]

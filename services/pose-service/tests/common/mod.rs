@@ -40,15 +40,7 @@ pub fn toy(test: usize) -> Toy {
 
 /// Trains the toy model (no steps) with `seed` into `out`: another seed, other weights.
 pub fn train_toy(data: &Path, seed: u64, out: &Path) {
-    let dataset = pr3_synth::Dataset::load(data).unwrap();
-    let mut cfg = pr3_train::TrainConfig::preset(pr3_train::Preset::Quick, pr3_train::Ablation::default(), seed);
-    cfg.net.input_width = 64;
-    cfg.net.input_height = 48;
-    cfg.synthesis = pr3_synth::SynthConfig::extended(64, 48);
-    cfg.epochs = 0;
-    cfg.ssf = false;
-    cfg.val_samples = 4;
-    pr3_train::train(&dataset, &cfg, tch::Device::Cpu, out, pr3_train::silent()).unwrap();
+    pr3_testkit::untrained_toy_model(data, seed, out)
 }
 
 /// A running in-process server; dropping `stop` (or sending on it) drains it.

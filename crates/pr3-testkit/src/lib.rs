@@ -1,0 +1,20 @@
+//! Test helpers shared by the crates and services: a complete model folder in
+//! seconds, for tests that need one to load, serve or predict with.
+
+use std::path::Path;
+
+/// Trains a complete model folder for the toy data set at `data` into `out` with no
+/// training steps (the quick preset at 64×48: synthesis set-up, calibration,
+/// template, weights). Its network is untrained, but its template alignment finds
+/// the toy object; another `seed` gives other weights.
+pub fn untrained_toy_model(data: &Path, seed: u64, out: &Path) {
+    let dataset = pr3_synth::Dataset::load(data).expect("the toy data set loads");
+    let mut cfg = pr3_train::TrainConfig::preset(pr3_train::Preset::Quick, pr3_train::Ablation::default(), seed);
+    cfg.net.input_width = 64;
+    cfg.net.input_height = 48;
+    cfg.synthesis = pr3_synth::SynthConfig::extended(64, 48);
+    cfg.epochs = 0;
+    cfg.ssf = false;
+    cfg.val_samples = 4;
+    pr3_train::train(&dataset, &cfg, tch::Device::Cpu, out, pr3_train::silent()).expect("the toy model trains");
+}
