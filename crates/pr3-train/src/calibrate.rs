@@ -95,7 +95,7 @@ pub fn calibrate_parallax(
     let reference = if offset {
         fit_offset(hooks, dataset, template, &fit, &images)?
     } else {
-        hooks.note(format!("parallax: no offset (switched off)"));
+        hooks.note("parallax: no offset (switched off)");
         None
     };
     let model = ParallaxModel {
@@ -116,16 +116,16 @@ fn fit_offset(
     images: &[RgbImage],
 ) -> Result<Option<ReferenceFit>, TrainError> {
     let Some(heights) = scene_heights(dataset)? else {
-        hooks.note(format!(
+        hooks.note(
             "parallax: no offset (dataset.json gives no camera height, object height and reference point height): \
-             off the optical axis a tall object is found displaced outward"
-        ));
+             off the optical axis a tall object is found displaced outward",
+        );
         return Ok(None);
     };
     let fitted = template.clone().with_parallax(fit.model);
     let aligned: Vec<_> = fit.aligned.iter().map(|&(i, pose)| (&images[i], pose)).collect();
     let Some(r) = fit_reference_offset(&fitted, &aligned, &heights) else {
-        hooks.note(format!("parallax: no offset (no template cell's height could be fitted)"));
+        hooks.note("parallax: no offset (no template cell's height could be fitted)");
         return Ok(None);
     };
     let anchor = match r.anchor {
@@ -154,9 +154,7 @@ fn part_height(
         return Ok(None);
     }
     let Some(heights) = scene_heights(dataset)? else {
-        hooks.note(format!(
-            "alignment: the asymmetric part follows the parallax model (dataset.json gives no scene heights)"
-        ));
+        hooks.note("alignment: the asymmetric part follows the parallax model (dataset.json gives no scene heights)");
         return Ok(None);
     };
     let keypoints: Vec<([f64; 2], f64)> = dataset
@@ -169,9 +167,7 @@ fn part_height(
     let height = asymmetric_part_height(template, &keypoints, &heights);
     match height {
         Some(h) => hooks.note(format!("alignment: the angle from the asymmetric part, its parallax height {h:.4} from the keypoints on it")),
-        None => hooks.note(format!(
-            "alignment: the angle from the asymmetric part, which follows the parallax model (no keypoint with a height in dataset.json lies on it)"
-        )),
+        None => hooks.note("alignment: the angle from the asymmetric part, which follows the parallax model (no keypoint with a height in dataset.json lies on it)"),
     }
     Ok(height)
 }

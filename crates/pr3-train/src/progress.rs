@@ -94,8 +94,8 @@ pub struct Hooks<'a> {
 
 impl Hooks<'_> {
     /// Reports a note in words.
-    pub(crate) fn note(&self, text: String) {
-        self.progress.report(TrainEvent::Note(&text))
+    pub(crate) fn note(&self, text: impl AsRef<str>) {
+        self.progress.report(TrainEvent::Note(text.as_ref()))
     }
 }
 
