@@ -13,6 +13,7 @@ use std::io::Cursor;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use tokio::net::TcpListener;
+use tonic::server::NamedService;
 use tonic::{Request, Response, Status};
 use ur_kinematics::TcpPose;
 
@@ -22,30 +23,26 @@ pub type SharedScene = Arc<Mutex<Scene>>;
 /// JPEG quality when a request leaves it at 0: the data sets' own.
 pub const DEFAULT_JPEG_QUALITY: u8 = 92;
 
-/// Serves the camera of `scene` on `address`, seeing from the TCP pose in `state`;
+/// Serves the camera of `scene` on `address`, seeing from the TCP pose in `state`,
+/// with the cell's standard gRPC server (health, reflection, limits: `pr3_grpc`);
 /// it stops when the returned server is dropped.
 pub async fn start(address: &str, scene: SharedScene, state: SharedState) -> std::io::Result<TcpServer> {
     let listener = TcpListener::bind(address).await?;
     let addr = listener.local_addr()?;
-    // Both reflection versions: grpcurl asks v1 first, many clients (grpcio's
-    // reflection database, older tools) only v1alpha.
-    let reflection = || {
-        tonic_reflection::server::Builder::configure()
-            .register_encoded_file_descriptor_set(pr3_proto::v1::FILE_DESCRIPTOR_SET)
-    };
-    let reflection_error = |e| std::io::Error::other(format!("reflection service: {e}"));
-    let reflection_v1alpha = reflection().build_v1alpha().map_err(reflection_error)?;
-    let reflection = reflection().build_v1().map_err(reflection_error)?;
-    let camera = SimulatedCamera { scene, state, frames: AtomicU64::new(0) };
-    let server = tonic::transport::Server::builder()
-        .add_service(CameraServiceServer::new(camera))
-        .add_service(reflection)
-        .add_service(reflection_v1alpha)
-        // No Nagle: a small reply would otherwise wait for the client's delayed ACK (40 ms).
-        .serve_with_incoming(tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)));
+    let camera = CameraServiceServer::new(SimulatedCamera { scene, state, frames: AtomicU64::new(0) })
+        .max_encoding_message_size(pr3_grpc::MAX_MESSAGE_BYTES);
+    let server = pr3_grpc::GrpcServer::new(&[<CameraServiceServer<SimulatedCamera> as NamedService>::NAME]).await;
+    // A simulated camera is ready as soon as it listens.
+    server.readiness().ready().await;
     let task = tokio::spawn(async move {
-        if let Err(e) = server.await {
-            eprintln!("ur-sim: camera server on {addr} stopped: {e}");
+        let serving = server.serve(
+            |routes| routes.add_service(camera),
+            listener,
+            pr3_grpc::ServerLimits::default(),
+            std::future::pending(),
+        );
+        if let Err(e) = serving.await {
+            tracing::error!(%addr, error = %e, "the simulated camera's gRPC server stopped");
         }
     });
     Ok(TcpServer::from_task(addr, task))

@@ -53,6 +53,11 @@ fn object_pose(text: &str) -> Result<ObjectPose, String> {
 #[tokio::main]
 async fn main() -> std::process::ExitCode {
     let args = Args::parse();
+    // The simulator's servers log through tracing (RUST_LOG overrides).
+    if let Err(e) = pr3_grpc::init_tracing("warn") {
+        eprintln!("error: {e}");
+        return std::process::ExitCode::FAILURE;
+    }
     match run(args).await {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
