@@ -16,6 +16,10 @@ use tower::load_shed::LoadShedLayer;
 /// with room to spare (gRPC's default of 4 MiB is too small for camera images).
 pub const MAX_MESSAGE_BYTES: usize = 32 * 1024 * 1024;
 
+/// What every server serves besides its own services.
+const SHARED_SERVICES: [&str; 3] =
+    ["grpc.health.v1.Health", "grpc.reflection.v1.ServerReflection", "grpc.reflection.v1alpha.ServerReflection"];
+
 /// Why a server could not start or stopped with an error.
 #[derive(Debug, thiserror::Error)]
 pub enum ServeError {
@@ -93,10 +97,16 @@ impl GrpcServer {
         limits: ServerLimits,
         shutdown: impl Future<Output = ()>,
     ) -> Result<(), ServeError> {
+        // The descriptor set describes every PR3 service; a server advertises only
+        // the ones it serves (a listed service that answers UNIMPLEMENTED misleads).
+        let advertised: Vec<&str> = self.names.iter().copied().chain(SHARED_SERVICES).collect();
         let reflection = || {
-            tonic_reflection::server::Builder::configure()
-                .register_encoded_file_descriptor_set(pr3_proto::v1::FILE_DESCRIPTOR_SET)
-                .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+            advertised.iter().fold(
+                tonic_reflection::server::Builder::configure()
+                    .register_encoded_file_descriptor_set(pr3_proto::v1::FILE_DESCRIPTOR_SET)
+                    .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET),
+                |builder, name| builder.with_service_name(*name),
+            )
         };
         let reflection_error = |e: tonic_reflection::server::Error| ServeError::Reflection(e.to_string());
         // Both versions: grpcurl 1.8 and Python's grpcio-reflection ask v1alpha only.

@@ -93,9 +93,15 @@ fn grpcurl_lists_describes_checks_health_and_estimates_as_pr3_predict_does() {
 
     let (ok, out, err) = grpcurl(&["-plaintext", &addr, "list"], None);
     assert!(ok, "{err}");
-    for service in ["pr3.v1.PoseService", "grpc.health.v1.Health", "grpc.reflection.v1alpha.ServerReflection"] {
+    for service in [
+        "pr3.v1.PoseService",
+        "pr3.v1.ModelRegistry",
+        "grpc.health.v1.Health",
+        "grpc.reflection.v1alpha.ServerReflection",
+    ] {
         assert!(out.lines().any(|l| l == service), "{service} in {out}");
     }
+    assert!(!out.contains("CameraService"), "only the services it serves are listed: {out}");
     let (ok, out, err) = grpcurl(&["-plaintext", &addr, "describe", "pr3.v1.PoseService"], None);
     assert!(ok, "{err}");
     assert!(
