@@ -72,11 +72,17 @@ impl ModelSelector {
     /// Parses `NAME`, `NAME@VERSION` or `NAME@ALIAS`.
     pub fn parse(asked: &str) -> Result<Self, PoseError> {
         let invalid = |reason: String| PoseError::InvalidField { field: "model", reason };
+        // The store's rule, in its words without its field name (ours is `model`).
+        let rule = |error: pr3_store::StoreError| match error {
+            pr3_store::StoreError::Invalid { reason, .. } => reason,
+            other => other.to_string(),
+        };
         let (name, suffix) = match asked.split_once('@') {
             None => (asked, None),
             Some((name, suffix)) => (name, Some(suffix)),
         };
-        pr3_store::registry::validate_name("model", name).map_err(|e| invalid(format!("{asked:?}: {e}")))?;
+        pr3_store::registry::validate_name("model", name)
+            .map_err(|e| invalid(format!("{asked:?}: the name {}", rule(e))))?;
         Ok(match suffix {
             None => Self::Newest(name.into()),
             Some(s) if !s.is_empty() && s.chars().all(|c| c.is_ascii_digit()) => match s.parse() {
@@ -84,7 +90,8 @@ impl ModelSelector {
                 Err(_) => return Err(invalid(format!("{asked:?}: version {s} is out of range"))),
             },
             Some(alias) => {
-                pr3_store::registry::validate_alias(alias).map_err(|e| invalid(format!("{asked:?}: {e}")))?;
+                pr3_store::registry::validate_alias(alias)
+                    .map_err(|e| invalid(format!("{asked:?}: the alias {}", rule(e))))?;
                 Self::Alias(name.into(), alias.into())
             }
         })

@@ -142,7 +142,11 @@ async fn bad_input_gets_a_status_that_names_the_field_and_the_service_keeps_serv
     assert!(status.message().contains("toy@1"), "names what is served: {}", status.message());
     assert_eq!(client.estimate_pose(request("toy@2", good.clone())).await.unwrap_err().code(), Code::NotFound);
     assert_eq!(client.estimate_pose(request("toy@production", good.clone())).await.unwrap_err().code(), Code::NotFound);
-    assert_eq!(client.estimate_pose(request("toy@", good.clone())).await.unwrap_err().code(), Code::InvalidArgument);
+    let status = client.estimate_pose(request("toy@", good.clone())).await.unwrap_err();
+    assert_eq!((status.code(), field_of(&status).as_str()), (Code::InvalidArgument, "model"));
+    assert_eq!(status.message(), r#"model: "toy@": the alias is empty"#);
+    let status = client.estimate_pose(request("to y", good.clone())).await.unwrap_err();
+    assert!(status.message().contains(r#"the name "to y" may hold only letters"#), "{}", status.message());
 
     let mut negative = request("toy", good.clone());
     negative.window =
