@@ -160,35 +160,33 @@ impl Aligner {
     }
 }
 
-/// A model for one caller on one thread: the CLI's and evaluation's view.
+/// A model for one caller on one thread: the CLI's and evaluation's view of a
+/// [`Model`].
 pub struct Estimator {
-    checkpoint: Checkpoint,
-    network: Network,
-    aligner: Option<Aligner>,
+    model: Model,
 }
 
 impl Estimator {
     /// Loads a model folder.
     pub fn load(dir: &Path, device: Device) -> Result<Self, NetError> {
-        let Model { checkpoint, network, aligner } = Model::load(dir, device)?;
-        Ok(Self { checkpoint, network, aligner })
+        Ok(Self { model: Model::load(dir, device)? })
     }
 
     /// Turns template alignment off: the network's pose alone (for ablations).
     pub fn without_alignment(mut self) -> Self {
-        self.aligner = None;
+        self.model.aligner = None;
         self
     }
 
     /// Whether template alignment runs after the network.
     pub fn aligns(&self) -> bool {
-        self.aligner.is_some()
+        self.model.aligner.is_some()
     }
 
     /// Estimates the pose in one image, with the network's own estimate beside it.
     pub fn estimate_one(&self, image: &DynamicImage) -> Result<Estimate, NetError> {
-        let network = self.network.pose(image)?;
-        Ok(match &self.aligner {
+        let network = self.model.network.pose(image)?;
+        Ok(match &self.model.aligner {
             None => Estimate::unaligned(network),
             Some(aligner) => aligner.estimate(&image.to_rgb8(), network),
         })
@@ -196,12 +194,12 @@ impl Estimator {
 
     /// The checkpoint description.
     pub fn checkpoint(&self) -> &Checkpoint {
-        &self.checkpoint
+        &self.model.checkpoint
     }
 
     /// The auxiliary branch's maps for one image (see [`Network::maps`]).
     pub fn maps(&self, image: &DynamicImage) -> Option<Vec<GrayFrame>> {
-        self.network.maps(image)
+        self.model.network.maps(image)
     }
 }
 
