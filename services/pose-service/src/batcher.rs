@@ -124,8 +124,10 @@ fn run(model: &str, network: Network, jobs: crossbeam_channel::Receiver<Job>, co
         let frames: Vec<&GrayFrame> = live.iter().map(|job| &job.frame).collect();
         // A libtorch failure panics inside tch; it must fail this batch, not the
         // thread that every later request of this model depends on.
-        let poses = std::panic::catch_unwind(AssertUnwindSafe(|| network.poses(&frames)))
-            .unwrap_or_else(|panic| Err(pr3_net::NetError::InvalidInput(panic_message(&panic))));
+        let poses = match std::panic::catch_unwind(AssertUnwindSafe(|| network.poses(&frames))) {
+            Ok(result) => result.map_err(|error| error.to_string()),
+            Err(panic) => Err(panic_message(&panic)),
+        };
         let batch_size = live.len();
         match poses {
             Ok(poses) => {
@@ -133,8 +135,7 @@ fn run(model: &str, network: Network, jobs: crossbeam_channel::Receiver<Job>, co
                     let _ = job.reply.send(Ok(NetworkAnswer { pose, batch_size }));
                 }
             }
-            Err(error) => {
-                let message = error.to_string();
+            Err(message) => {
                 tracing::error!(model, batch_size, error = %message, "the network failed on a batch");
                 for job in live {
                     let _ =
