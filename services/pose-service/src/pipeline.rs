@@ -62,13 +62,11 @@ impl Pipeline {
     ) -> Result<PoseAnswer, PoseError> {
         let started = Instant::now();
         let PoseRequest { image, window } = request;
-        let expected = model.native_size;
-        let reference = model.reference.clone();
-        let net_config = model.net_config.clone();
+        let for_decoding = Arc::clone(&model);
         let (decoded, frame) = self
             .blocking("decoding the image", move || {
-                let decoded = decode(&image, expected, &reference)?;
-                let frame = pr3_net::preprocess::frame_for(&net_config, &decoded);
+                let decoded = decode(&image, for_decoding.native_size, &for_decoding.reference)?;
+                let frame = pr3_net::preprocess::frame_for(&for_decoding.net_config, &decoded);
                 Ok((decoded, frame))
             })
             .await?;
