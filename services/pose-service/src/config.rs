@@ -85,6 +85,11 @@ impl FromStr for ModelArg {
     }
 }
 
+/// The registry database a state folder holds: SQLite, `STATE/registry.db`.
+fn default_database(state_dir: &std::path::Path) -> String {
+    format!("sqlite:{}", state_dir.join("registry.db").display())
+}
+
 /// What [`crate::serve`] runs with.
 #[derive(Clone, Debug)]
 pub struct Config {
@@ -106,7 +111,7 @@ impl Config {
     pub fn new(models: Vec<ModelArg>, state_dir: &std::path::Path) -> Self {
         Self {
             models,
-            database: format!("sqlite:{}", state_dir.join("registry.db").display()),
+            database: default_database(state_dir),
             artifacts: state_dir.join("artifacts"),
             registry_refresh: Duration::from_secs(10),
             limits: ServerLimits::default(),
@@ -134,10 +139,7 @@ impl Config {
         }
         Ok(Self {
             models: args.models.clone(),
-            database: args
-                .database
-                .clone()
-                .unwrap_or_else(|| format!("sqlite:{}", state_dir.join("registry.db").display())),
+            database: args.database.clone().unwrap_or_else(|| default_database(state_dir)),
             artifacts: args.artifacts.clone().unwrap_or_else(|| state_dir.join("artifacts")),
             registry_refresh: args.registry_refresh,
             limits: ServerLimits::from(&args.grpc),
