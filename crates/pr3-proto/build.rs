@@ -4,7 +4,10 @@
 use prost::Message;
 use std::path::PathBuf;
 
-const FILES: &[&str] = &["pr3/v1/common.proto", "pr3/v1/camera.proto", "pr3/v1/pose.proto", "pr3/v1/registry.proto"];
+const FILES: &[&str] = &[
+    "pr3/v1/common.proto", "pr3/v1/camera.proto", "pr3/v1/pose.proto", "pr3/v1/registry.proto",
+    "pr3/v1/training.proto",
+];
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let root = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR")?).join("../../proto");

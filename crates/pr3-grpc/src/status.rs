@@ -69,6 +69,27 @@ pub fn internal(context: &str, error: &(dyn std::error::Error + 'static)) -> Sta
     Status::internal(format!("internal error while {context}; the server's log has the details"))
 }
 
+/// ABORTED: a concurrent change got in first; read again and retry.
+pub fn aborted(description: impl Into<String>) -> Status {
+    Status::aborted(description)
+}
+
+/// The status a store's error means: `context` says what the service was doing,
+/// for the log of an INTERNAL one.
+#[cfg(feature = "store")]
+pub fn store(error: &pr3_store::StoreError, context: &str) -> Status {
+    use pr3_store::StoreError;
+    match error {
+        StoreError::NotFound { kind, name } => not_found(kind, name, "not in the store"),
+        StoreError::AlreadyExists { .. } => Status::already_exists(error.to_string()),
+        StoreError::FailedPrecondition(message) => failed_precondition("STATE", "", message.clone()),
+        StoreError::Conflict(message) => aborted(message.clone()),
+        StoreError::Invalid { field, reason } => invalid_argument(field, reason.clone()),
+        StoreError::Unavailable(message) => unavailable(message.clone()),
+        StoreError::Internal { .. } => internal(context, error),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

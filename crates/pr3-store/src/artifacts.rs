@@ -1,6 +1,6 @@
-//! Model artifacts by content: a model folder is stored under the SHA-256 of its
-//! weights file, so the same network is stored once, and a registry row names it by
-//! that hash alone.
+//! Artifacts: model folders by content (a model folder is stored under the SHA-256
+//! of its weights file, so the same network is stored once, and a registry row
+//! names it by that hash alone), and data set revisions by name and number.
 
 use crate::StoreError;
 use sha2::{Digest, Sha256};
@@ -8,6 +8,9 @@ use std::path::{Path, PathBuf};
 
 /// The weights file whose hash identifies a model folder (`pr3_net`'s name for it).
 pub const WEIGHTS_FILE: &str = "model.safetensors";
+/// A model folder's network and alignment configuration, and its training metrics.
+pub const CONFIG_FILE: &str = "config.json";
+pub const METRICS_FILE: &str = "metrics.json";
 
 /// Where model folders live. A local folder implements it; an S3-compatible store
 /// would upload in `put_model_folder` and download into a cache in `model_folder`.
@@ -18,6 +21,16 @@ pub trait ArtifactStore: Send + Sync {
     fn put_model_folder(&self, dir: &Path) -> Result<String, StoreError>;
     /// A local folder holding the model stored under `sha256`.
     fn model_folder(&self, sha256: &str) -> Result<PathBuf, StoreError>;
+    /// A new, empty folder of this process's own to build a revision of `dataset` in.
+    fn stage_dataset(&self, dataset: &str) -> Result<PathBuf, StoreError>;
+    /// Makes the folder `staged` revision `revision` of `dataset`; refused with
+    /// [`StoreError::Conflict`] when that revision exists already.
+    fn commit_dataset(&self, staged: &Path, dataset: &str, revision: u32) -> Result<PathBuf, StoreError>;
+    /// A local folder holding revision `revision` of `dataset`.
+    fn dataset_folder(&self, dataset: &str, revision: u32) -> Result<PathBuf, StoreError>;
+    /// Removes a revision's or a staging folder's files: a change the database
+    /// never recorded.
+    fn discard_dataset(&self, folder: &Path) -> Result<(), StoreError>;
 }
 
 /// The hex SHA-256 of a model folder's weights file.
@@ -37,9 +50,18 @@ impl LocalArtifacts {
     /// Uses (and creates) `root`.
     pub fn open(root: &Path) -> Result<Self, StoreError> {
         std::fs::create_dir_all(root.join("models")).map_err(|e| io_error(root, e))?;
+        std::fs::create_dir_all(root.join("datasets")).map_err(|e| io_error(root, e))?;
         Ok(Self { root: root.to_owned() })
     }
+
+    fn dataset_root(&self, dataset: &str) -> Result<PathBuf, StoreError> {
+        crate::registry::validate_name("dataset", dataset)?;
+        Ok(self.root.join("datasets").join(dataset))
+    }
 }
+
+/// Tells this process's staging folders apart.
+static STAGED: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
 
 impl ArtifactStore for LocalArtifacts {
     fn put_model_folder(&self, dir: &Path) -> Result<String, StoreError> {
@@ -69,6 +91,44 @@ impl ArtifactStore for LocalArtifacts {
             return Err(StoreError::NotFound { kind: "model artifact", name: sha256.into() });
         }
         Ok(folder)
+    }
+
+    fn stage_dataset(&self, dataset: &str) -> Result<PathBuf, StoreError> {
+        let n = STAGED.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let staged = self.dataset_root(dataset)?.join(format!(".staging-{}-{n}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&staged);
+        std::fs::create_dir_all(&staged).map_err(|e| io_error(&staged, e))?;
+        Ok(staged)
+    }
+
+    fn commit_dataset(&self, staged: &Path, dataset: &str, revision: u32) -> Result<PathBuf, StoreError> {
+        let target = self.dataset_root(dataset)?.join(revision.to_string());
+        if target.exists() {
+            return Err(StoreError::Conflict(format!("{dataset} revision {revision} exists already")));
+        }
+        std::fs::rename(staged, &target).map_err(|e| io_error(&target, e))?;
+        Ok(target)
+    }
+
+    fn dataset_folder(&self, dataset: &str, revision: u32) -> Result<PathBuf, StoreError> {
+        let folder = self.dataset_root(dataset)?.join(revision.to_string());
+        if !folder.is_dir() {
+            return Err(StoreError::NotFound { kind: "data set files", name: format!("{dataset}@{revision}") });
+        }
+        Ok(folder)
+    }
+
+    fn discard_dataset(&self, folder: &Path) -> Result<(), StoreError> {
+        if !folder.starts_with(self.root.join("datasets")) {
+            return Err(StoreError::Invalid {
+                field: "folder",
+                reason: format!("{} is not a data set folder of this store", folder.display()),
+            });
+        }
+        match std::fs::remove_dir_all(folder) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(io_error(folder, e)),
+            _ => Ok(()),
+        }
     }
 }
 

@@ -12,6 +12,9 @@ pub enum StoreError {
     /// The change would break something that depends on the current state.
     #[error("{0}")]
     FailedPrecondition(String),
+    /// Another writer changed the thing first: read it again and retry.
+    #[error("{0}")]
+    Conflict(String),
     /// A value the store cannot take (a bad name, a malformed URL).
     #[error("{field}: {reason}")]
     Invalid { field: &'static str, reason: String },

@@ -2,6 +2,8 @@
 //!
 //! - [`ModelRegistry`]: trained model versions with their lineage, and aliases
 //!   (`production`) that move between versions;
+//! - [`DatasetStore`]: training data sets and their immutable revisions;
+//! - [`JobStore`]: training jobs, which outlive the process that runs them;
 //! - [`ArtifactStore`]: model folders by content hash ([`LocalArtifacts`]: a folder;
 //!   an S3-compatible store can implement the same trait).
 //!
@@ -12,11 +14,18 @@
 
 pub mod artifacts;
 mod database;
+pub mod datasets;
 pub mod error;
+pub mod jobs;
 pub mod registry;
+mod sql_datasets;
+mod sql_jobs;
 mod sql_registry;
+pub mod state;
 
 pub use artifacts::{ArtifactStore, LocalArtifacts};
 pub use database::{Backend, Database};
+pub use datasets::{DatasetContents, DatasetRevision, DatasetStore, NewRevision};
 pub use error::StoreError;
+pub use jobs::{JobRecord, JobState, JobStore, JobUpdate, NewJob, Submitted};
 pub use registry::{Alias, Lineage, ModelRegistry, ModelVersion, NewModelVersion, Registered};

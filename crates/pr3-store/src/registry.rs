@@ -1,7 +1,9 @@
 //! The model registry: every trained model version with where it came from, and
 //! aliases that say which version a line runs.
 
+use crate::artifacts::{CONFIG_FILE, METRICS_FILE};
 use crate::StoreError;
+use std::path::Path;
 
 /// Where a model version came from: enough to tell two versions apart and to
 /// train the same one again.
@@ -20,6 +22,35 @@ pub struct Lineage {
     pub code_version: String,
     /// Where it was registered from: a training job id or a folder path.
     pub source: String,
+}
+
+impl Lineage {
+    /// What a model folder written by `pr3 train` says about where it came from
+    /// (its `config.json` and `metrics.json`); `source` is the job id or the folder,
+    /// `code_version` the registering program's version.
+    pub fn of_model_folder(folder: &Path, source: &str, code_version: &str) -> Result<Self, StoreError> {
+        let read = |file: &str| -> Result<Option<String>, StoreError> {
+            let path = folder.join(file);
+            match std::fs::read_to_string(&path) {
+                Ok(text) => Ok(Some(text)),
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+                Err(e) => Err(StoreError::Internal { context: path.display().to_string(), source: Box::new(e) }),
+            }
+        };
+        let config_json = read(CONFIG_FILE)?.unwrap_or_default();
+        let object = serde_json::from_str::<serde_json::Value>(&config_json)
+            .ok()
+            .and_then(|config| config["dataset"].as_str().map(str::to_owned))
+            .unwrap_or_default();
+        Ok(Self {
+            object,
+            dataset_revision: String::new(),
+            config_json,
+            metrics_json: read(METRICS_FILE)?.unwrap_or_else(|| "{}".into()),
+            code_version: code_version.into(),
+            source: source.into(),
+        })
+    }
 }
 
 /// A version to register.

@@ -10,7 +10,7 @@ use sqlx::Row;
 const VERSION_COLUMNS: &str = "name, version, artifact_sha256, object, dataset_revision, config_json, \
                                metrics_json, code_version, source, created_at_ms";
 
-fn now_ms() -> i64 {
+pub(crate) fn now_ms() -> i64 {
     std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_millis() as i64)
 }
 

@@ -2,7 +2,10 @@
 //! SQLite (a temporary file) and on Postgres (the machine's 127.0.0.1:5432, a fresh
 //! database per test, dropped afterwards; `PR3_TEST_POSTGRES` overrides the server).
 
-use pr3_store::{Database, Lineage, ModelRegistry, NewModelVersion, StoreError};
+use pr3_store::{
+    Database, DatasetContents, DatasetStore, JobState, JobStore, JobUpdate, Lineage, ModelRegistry, NewJob,
+    NewModelVersion, NewRevision, StoreError,
+};
 
 fn sha(seed: u8) -> String {
     format!("{seed:02x}").repeat(32)
@@ -95,6 +98,106 @@ mod suite {
         versions.sort();
         assert_eq!(versions, [1, 2, 3, 4, 5, 6]);
     }
+
+    fn change(dataset: &str, parent: u32, unlabeled: u32) -> NewRevision {
+        let contents = DatasetContents { unlabeled_images: unlabeled, width: 896, height: 600, ..Default::default() };
+        NewRevision { dataset: dataset.into(), parent, change: format!("{unlabeled} unlabeled"), contents }
+    }
+
+    pub async fn dataset_revisions_count_up_and_a_stale_change_is_refused(db: &Database) {
+        let first = db.create_dataset("duck").await.unwrap();
+        assert_eq!((first.revision, first.contents.missing().len()), (1, 4));
+        assert!(matches!(db.create_dataset("duck").await, Err(StoreError::AlreadyExists { .. })));
+        assert!(matches!(db.create_dataset("duck@1").await, Err(StoreError::Invalid { field: "name", .. })));
+        let second = db.add_revision(change("duck", 1, 10)).await.unwrap();
+        assert_eq!((second.revision, second.contents.unlabeled_images), (2, 10));
+        // A change made on revision 1 after revision 2 landed would drop revision 2's.
+        let stale = db.add_revision(change("duck", 1, 20)).await.unwrap_err();
+        assert!(matches!(&stale, StoreError::Conflict(m) if m.contains("now at revision 2")), "{stale}");
+        assert_eq!(db.revision("duck", None).await.unwrap(), second);
+        assert_eq!(db.revision("duck", Some(1)).await.unwrap(), first);
+        assert!(matches!(db.revision("duck", Some(3)).await, Err(StoreError::NotFound { .. })));
+        assert!(matches!(db.revision("mug", None).await, Err(StoreError::NotFound { .. })));
+        db.create_dataset("mug").await.unwrap();
+        let latest: Vec<(String, u32)> =
+            db.list_datasets().await.unwrap().into_iter().map(|r| (r.dataset, r.revision)).collect();
+        assert_eq!(latest, [("duck".into(), 2), ("mug".into(), 1)]);
+    }
+
+    fn job(dataset: &str, key: Option<&str>, request: &str) -> NewJob {
+        NewJob {
+            idempotency_key: key.map(String::from),
+            request_json: request.into(),
+            dataset: dataset.into(),
+            revision: 1,
+            model_name: dataset.into(),
+        }
+    }
+
+    pub async fn a_key_submits_one_job_and_jobs_run_oldest_first(db: &Database) {
+        db.create_dataset("duck").await.unwrap();
+        let first = db.submit(job("duck", Some("k-1"), r#"{"seed":1}"#)).await.unwrap();
+        assert!(first.created && first.job.state == JobState::Queued && first.job.id.starts_with("job-"));
+        let again = db.submit(job("duck", Some("k-1"), r#"{"seed":1}"#)).await.unwrap();
+        assert_eq!((again.created, &again.job), (false, &first.job), "a retry returns the first job");
+        let other = db.submit(job("duck", Some("k-1"), r#"{"seed":2}"#)).await.unwrap_err();
+        assert!(matches!(&other, StoreError::AlreadyExists { detail, .. } if detail.contains(&first.job.id)), "{other}");
+        let second = db.submit(job("duck", None, "{}")).await.unwrap().job;
+        let claimed = db.claim_next().await.unwrap().unwrap();
+        assert_eq!((claimed.id.as_str(), claimed.state, claimed.attempts), (first.job.id.as_str(), JobState::Running, 1));
+        assert!(claimed.started_at_ms.is_some());
+        assert_eq!(db.claim_next().await.unwrap().unwrap().id, second.id);
+        assert!(db.claim_next().await.unwrap().is_none());
+        db.save_progress(&second.id, r#"{"epoch":1}"#).await.unwrap();
+        let done = JobUpdate { model: Some("duck@1".into()), ..JobUpdate::default() };
+        let ended = db.transition(&second.id, &[JobState::Running], JobState::Succeeded, done).await.unwrap();
+        assert_eq!((ended.model.as_str(), ended.progress_json.as_str()), ("duck@1", r#"{"epoch":1}"#));
+        assert!(ended.finished_at_ms.is_some());
+        let refused = db.transition(&second.id, &[JobState::Running], JobState::Failed, JobUpdate::default());
+        assert!(matches!(refused.await, Err(StoreError::FailedPrecondition(m)) if m.contains("SUCCEEDED")));
+        let listed: Vec<String> = db.list_jobs(Some("duck")).await.unwrap().into_iter().map(|j| j.id).collect();
+        assert_eq!(listed.len(), 2);
+        assert!(matches!(db.job("job-0000").await, Err(StoreError::NotFound { .. })));
+    }
+
+    pub async fn a_restart_finds_its_running_jobs_interrupted(db: &Database) {
+        db.create_dataset("duck").await.unwrap();
+        let running = db.submit(job("duck", None, "{}")).await.unwrap().job;
+        let queued = db.submit(job("duck", None, "{}")).await.unwrap().job;
+        db.claim_next().await.unwrap();
+        assert_eq!(db.interrupt_running("the process died").await.unwrap(), [running.id.clone()]);
+        let interrupted = db.job(&running.id).await.unwrap();
+        assert_eq!((interrupted.state, interrupted.error.as_str()), (JobState::Interrupted, "the process died"));
+        assert_eq!(db.job(&queued.id).await.unwrap().state, JobState::Queued, "a queued job just waits");
+        let resumed = db.transition(&running.id, &[JobState::Interrupted], JobState::Queued, JobUpdate::default());
+        assert_eq!(resumed.await.unwrap().state, JobState::Queued);
+        assert_eq!(db.claim_next().await.unwrap().unwrap().attempts, 2, "the resumed job is the older one");
+    }
+
+    pub async fn concurrent_claims_take_each_job_once(db: &Database) {
+        db.create_dataset("duck").await.unwrap();
+        for _ in 0..6 {
+            db.submit(job("duck", None, "{}")).await.unwrap();
+        }
+        let tasks: Vec<_> = (0..6)
+            .map(|_| {
+                let db = db.clone();
+                tokio::spawn(async move {
+                    let mut mine = Vec::new();
+                    while let Some(job) = db.claim_next().await.unwrap() {
+                        mine.push(job.id);
+                    }
+                    mine
+                })
+            })
+            .collect();
+        let mut claimed = Vec::new();
+        for task in tasks {
+            claimed.extend(task.await.unwrap());
+        }
+        let distinct: std::collections::BTreeSet<_> = claimed.iter().collect();
+        assert_eq!((claimed.len(), distinct.len()), (6, 6), "{claimed:?}");
+    }
 }
 
 /// A database for one test and what must outlive it.
@@ -185,4 +288,8 @@ every_backend!(
     aliases_move_between_versions_and_pin_what_they_point_at,
     bad_names_and_hashes_are_refused_with_the_field,
     concurrent_registrations_get_distinct_versions,
+    dataset_revisions_count_up_and_a_stale_change_is_refused,
+    a_key_submits_one_job_and_jobs_run_oldest_first,
+    a_restart_finds_its_running_jobs_interrupted,
+    concurrent_claims_take_each_job_once,
 );

@@ -186,7 +186,8 @@ pub fn read_image(path: &Path) -> Result<DynamicImage, DatasetError> {
     reader.decode().map_err(|e| DatasetError::unreadable(path, format!("not a readable image ({e})")))
 }
 
-fn read_meta(path: &Path) -> Result<DatasetMeta, DatasetError> {
+/// Reads `dataset.json` (a missing file: no symmetry, unnamed keypoints).
+pub fn read_meta(path: &Path) -> Result<DatasetMeta, DatasetError> {
     let fallback = || path.parent().and_then(|p| p.file_name()).map(|n| n.to_string_lossy().into_owned());
     if !path.exists() {
         return Ok(DatasetMeta {
@@ -287,7 +288,7 @@ fn read_label(path: &Path, (w, h): (u32, u32)) -> Result<AnnotatedLabel, Dataset
 }
 
 /// Lists the image files of a folder, sorted; a missing folder is an empty list.
-fn list_images(dir: &Path) -> Result<Vec<PathBuf>, DatasetError> {
+pub fn list_images(dir: &Path) -> Result<Vec<PathBuf>, DatasetError> {
     if !dir.exists() {
         return Ok(vec![]);
     }

@@ -8,6 +8,7 @@ pub mod augment;
 pub mod dataset;
 pub mod error;
 pub mod heatmap;
+pub mod mask;
 pub mod similarity;
 pub mod stream;
 pub mod synthesizer;
@@ -17,6 +18,7 @@ pub mod write;
 
 pub use dataset::{Dataset, DatasetCamera, DatasetMeta, TestItem};
 pub use error::DatasetError;
+pub use mask::{derive_mask, MaskError};
 pub use similarity::Similarity;
 pub use stream::SampleStream;
 pub use synthesizer::{SynthConfig, Synthesizer, SyntheticSample};

@@ -6,6 +6,7 @@ use crate::calibrate::{calibrate_parallax, template_for, view_dependent_alignmen
 use crate::config::TrainConfig;
 use crate::finetune::{finetune, load_unlabeled};
 use crate::progress::{Hooks, Stage, TrainEvent};
+use crate::resume;
 use crate::schedule::learning_rate;
 use crate::TrainError;
 use pr3_align::ParallaxFit;
@@ -111,6 +112,33 @@ pub fn train(
     out: &Path,
     hooks: Hooks<'_>,
 ) -> Result<TrainReport, TrainError> {
+    run(dataset, cfg, device, out, hooks, None)
+}
+
+/// [`train`], keeping its state in `checkpoints` after every supervised epoch
+/// and, when that folder already holds a state of the same configuration (a
+/// training that was stopped), going on after its last epoch (see
+/// [`crate::resume`] for what is and is not restored). The folder is left as it
+/// is; the caller removes it once the model is stored.
+pub fn train_resumable(
+    dataset: &Dataset,
+    cfg: &TrainConfig,
+    device: Device,
+    out: &Path,
+    hooks: Hooks<'_>,
+    checkpoints: &Path,
+) -> Result<TrainReport, TrainError> {
+    run(dataset, cfg, device, out, hooks, Some(checkpoints))
+}
+
+fn run(
+    dataset: &Dataset,
+    cfg: &TrainConfig,
+    device: Device,
+    out: &Path,
+    hooks: Hooks<'_>,
+    checkpoints: Option<&Path>,
+) -> Result<TrainReport, TrainError> {
     let started = Instant::now();
     if cfg.batch_size == 0 || cfg.train_samples < cfg.batch_size as u64 {
         return Err(TrainError::Invalid(format!(
@@ -135,7 +163,7 @@ pub fn train(
         )));
     }
     tch::manual_seed(cfg.seed as i64);
-    let vs = nn::VarStore::new(device);
+    let mut vs = nn::VarStore::new(device);
     let net = Pr3Net::new(&vs.root(), &net_cfg);
     let awl = AdaptiveWeights::new(&(vs.root() / "awl"), 3);
     let mut opt = nn::Adam::default().build(&vs, cfg.learning_rate)?;
@@ -146,7 +174,17 @@ pub fn train(
     let mut data_wait = Duration::ZERO;
     let mut last_loss = f64::NAN;
     let mut epoch_losses = Vec::with_capacity(cfg.epochs);
-    for epoch in 0..cfg.epochs {
+    // Loaded in place: the optimiser holds the same tensors.
+    let resumed = checkpoints.map(|dir| resume::load(dir, &mut vs, cfg)).transpose()?.flatten();
+    if let Some(state) = &resumed {
+        (step, last_loss, epoch_losses) = (state.step, state.last_loss, state.epoch_losses.clone());
+        data_wait = Duration::from_secs_f64(state.data_wait_s);
+        hooks.note(format!(
+            "resumed after supervised epoch {} of {} (Adam's moments restart from zero)",
+            state.epochs_done, cfg.epochs
+        ));
+    }
+    for epoch in resumed.as_ref().map_or(0, |s| s.epochs_done)..cfg.epochs {
         let first = if cfg.fresh_samples { epoch as u64 * cfg.train_samples } else { 0 };
         let mut stream = SampleStream::start(Arc::clone(&synth), first, cfg.train_samples, cfg.workers, LOOKAHEAD);
         let (stage, epochs, steps) = (Stage::Supervised, cfg.epochs, steps_per_epoch as u64);
@@ -169,6 +207,10 @@ pub fn train(
         }
         epoch_losses.push(running / steps_per_epoch.max(1) as f64);
         let (mean_loss, elapsed_s) = (epoch_losses[epoch], started.elapsed().as_secs_f64());
+        if let Some(dir) = checkpoints {
+            let state = resume::state(cfg, epoch + 1, step, &epoch_losses, data_wait.as_secs_f64(), last_loss);
+            resume::save(dir, &vs, &state)?;
+        }
         hooks.progress.report(TrainEvent::EpochFinished { stage, epoch, epochs, mean_loss, elapsed_s });
     }
     let supervised_s = started.elapsed().as_secs_f64();

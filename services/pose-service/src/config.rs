@@ -51,18 +51,7 @@ pub struct PoseServiceArgs {
     pub registry_refresh: Duration,
 }
 
-/// The folder the database and artifacts default to, from the environment given
-/// (the binary passes its own; libraries read none).
-pub fn default_state_dir(env: impl Fn(&str) -> Option<String>) -> PathBuf {
-    let set = |key: &str| env(key).filter(|v| !v.is_empty());
-    if let Some(dir) = set("PR3_STATE_DIR") {
-        return dir.into();
-    }
-    if let Some(dir) = set("XDG_STATE_HOME") {
-        return PathBuf::from(dir).join("pr3");
-    }
-    PathBuf::from(set("HOME").unwrap_or_else(|| ".".into())).join(".local/state/pr3")
-}
+pub use pr3_store::state::default_state_dir;
 
 /// `--model NAME=DIR`.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -85,10 +74,7 @@ impl FromStr for ModelArg {
     }
 }
 
-/// The registry database a state folder holds: SQLite, `STATE/registry.db`.
-fn default_database(state_dir: &std::path::Path) -> String {
-    format!("sqlite:{}", state_dir.join("registry.db").display())
-}
+use pr3_store::state::{default_artifacts, default_database};
 
 /// What [`crate::serve`] runs with.
 #[derive(Clone, Debug)]
@@ -112,7 +98,7 @@ impl Config {
         Self {
             models,
             database: default_database(state_dir),
-            artifacts: state_dir.join("artifacts"),
+            artifacts: default_artifacts(state_dir),
             registry_refresh: Duration::from_secs(10),
             limits: ServerLimits::default(),
             batching: BatchConfig::default(),
@@ -140,7 +126,7 @@ impl Config {
         Ok(Self {
             models: args.models.clone(),
             database: args.database.clone().unwrap_or_else(|| default_database(state_dir)),
-            artifacts: args.artifacts.clone().unwrap_or_else(|| state_dir.join("artifacts")),
+            artifacts: args.artifacts.clone().unwrap_or_else(|| default_artifacts(state_dir)),
             registry_refresh: args.registry_refresh,
             limits: ServerLimits::from(&args.grpc),
             batching: BatchConfig {
@@ -167,16 +153,7 @@ mod tests {
     }
 
     #[test]
-    fn the_state_folder_follows_the_environment() {
-        let env = |pairs: &'static [(&'static str, &'static str)]| {
-            move |key: &str| pairs.iter().find(|(k, _)| *k == key).map(|(_, v)| v.to_string())
-        };
-        assert_eq!(
-            default_state_dir(env(&[("PR3_STATE_DIR", "/srv/pr3"), ("HOME", "/root")])),
-            PathBuf::from("/srv/pr3")
-        );
-        assert_eq!(default_state_dir(env(&[("XDG_STATE_HOME", "/x"), ("HOME", "/root")])), PathBuf::from("/x/pr3"));
-        assert_eq!(default_state_dir(env(&[("HOME", "/home/op")])), PathBuf::from("/home/op/.local/state/pr3"));
+    fn empty_halves_of_a_model_argument_are_named() {
         assert!("=/m".parse::<ModelArg>().unwrap_err().contains("empty"));
         assert!("duck=".parse::<ModelArg>().unwrap_err().contains("folder"));
     }

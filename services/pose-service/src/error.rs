@@ -64,24 +64,12 @@ impl From<PoseError> for Status {
             PoseError::AliasTargetUnloadable { alias, .. } => {
                 status::failed_precondition("MODEL_DOES_NOT_LOAD", alias, error.to_string())
             }
-            PoseError::Store(store) => store_status(store, &error),
+            PoseError::Store(store) => status::store(store, "using the model registry"),
             PoseError::Inference { .. }
             | PoseError::ModelLoad { .. }
             | PoseError::Thread { .. }
             | PoseError::Worker { .. }
             | PoseError::Serve(_) => status::internal("estimating a pose", &error),
         }
-    }
-}
-
-fn store_status(store: &pr3_store::StoreError, error: &PoseError) -> Status {
-    use pr3_store::StoreError;
-    match store {
-        StoreError::NotFound { kind, name } => status::not_found(kind, name, "not in the model registry"),
-        StoreError::AlreadyExists { .. } => Status::already_exists(store.to_string()),
-        StoreError::FailedPrecondition(message) => status::failed_precondition("REGISTRY", "", message.clone()),
-        StoreError::Invalid { field, reason } => status::invalid_argument(field, reason.clone()),
-        StoreError::Unavailable(message) => status::unavailable(message.clone()),
-        StoreError::Internal { .. } => status::internal("using the model registry", error),
     }
 }

@@ -12,7 +12,7 @@ use crate::models::{load_folder, ModelRef, ModelSelector, ModelTable, ServedMode
 use pr3_store::artifacts::ArtifactStore;
 use pr3_store::{Alias, Database, Lineage, ModelRegistry, ModelVersion, NewModelVersion, Registered, StoreError};
 use std::collections::{BTreeMap, BTreeSet};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 
 /// The served models and the registry behind them.
@@ -113,7 +113,8 @@ impl Models {
         let (artifacts, folder) = (Arc::clone(&self.artifacts), dir.to_owned());
         let (sha256, lineage) = tokio::task::spawn_blocking(move || {
             let sha256 = artifacts.put_model_folder(&folder)?;
-            Ok::<_, StoreError>((sha256, lineage_of(&folder)?))
+            let source = folder.display().to_string();
+            Ok::<_, StoreError>((sha256, Lineage::of_model_folder(&folder, &source, env!("CARGO_PKG_VERSION"))?))
         })
         .await
         .map_err(|e| PoseError::Worker { stage: "storing a model artifact", message: e.to_string() })??;
@@ -212,27 +213,3 @@ fn reference_of(version: &ModelVersion) -> ModelRef {
     ModelRef { name: version.name.clone(), version: version.version, id: format!("sha256:{}", version.artifact_sha256) }
 }
 
-/// What a model folder says about where it came from.
-fn lineage_of(folder: &Path) -> Result<Lineage, StoreError> {
-    let read = |file: &str| -> Result<Option<String>, StoreError> {
-        let path: PathBuf = folder.join(file);
-        match std::fs::read_to_string(&path) {
-            Ok(text) => Ok(Some(text)),
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-            Err(e) => Err(StoreError::Internal { context: path.display().to_string(), source: Box::new(e) }),
-        }
-    };
-    let config_json = read(pr3_net::checkpoint::CONFIG_FILE)?.unwrap_or_default();
-    let object = serde_json::from_str::<serde_json::Value>(&config_json)
-        .ok()
-        .and_then(|config| config["dataset"].as_str().map(str::to_owned))
-        .unwrap_or_default();
-    Ok(Lineage {
-        object,
-        dataset_revision: String::new(),
-        config_json,
-        metrics_json: read("metrics.json")?.unwrap_or_else(|| "{}".into()),
-        code_version: env!("CARGO_PKG_VERSION").into(),
-        source: folder.display().to_string(),
-    })
-}

@@ -193,7 +193,13 @@ async fn a_call_past_its_deadline_is_answered_deadline_exceeded() {
     let toy = toy(1);
     let server = spawn(toy_config(&toy)).await;
     wait_until_serving(&server.url()).await;
-    let mut client = PoseServiceClient::connect(server.url()).await.unwrap();
+    // tonic's own Channel enforces `grpc-timeout` on the client side too and answers
+    // CANCELLED locally when its timer wins the race with the server's answer; a bare
+    // HTTP/2 client only sends the header, so what comes back is the server's answer.
+    let http2 = hyper_util::client::legacy::Client::builder(hyper_util::rt::TokioExecutor::new())
+        .http2_only(true)
+        .build_http::<tonic::body::Body>();
+    let mut client = PoseServiceClient::with_origin(http2, server.url().parse().unwrap());
     let mut call = tonic::Request::new(request("toy", read(&toy.test_images()[0])));
     call.set_timeout(Duration::from_millis(1));
     let status = client.estimate_pose(call).await.unwrap_err();
