@@ -3,7 +3,8 @@
 //! OUT, with `NAME_mask_difference.png` (red: only derived, green: only drawn),
 //! and prints its overlap (IoU) with the drawn `annotated/mask.png`.
 //!
-//! `cargo run -p pr3-synth --example derive_mask -- OUT DATASET...`
+//! `cargo run -p pr3-synth --example derive_mask -- OUT DATASET...` (`toy`: the
+//! built-in toy data set)
 
 use std::path::PathBuf;
 
@@ -11,7 +12,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args_os().skip(1).map(PathBuf::from);
     let out = args.next().ok_or("usage: derive_mask OUT DATASET...")?;
     std::fs::create_dir_all(&out)?;
-    for dir in args {
+    for mut dir in args {
+        if dir.as_os_str() == "toy" {
+            // The built-in toy data set (monochrome).
+            dir = out.join("toy");
+            pr3_synth::toy::write_toy_dataset(&dir, 0, 0, 9)?;
+        }
         let image = image::open(dir.join("annotated/image.png"))?;
         let background = image::open(dir.join("background.png"))?;
         let drawn = image::open(dir.join("annotated/mask.png"))?.to_luma8();

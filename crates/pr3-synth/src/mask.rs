@@ -2,9 +2,10 @@
 //! image and the empty platform (background) taken from the same viewpoint, so
 //! that a person only clicks the pose.
 //!
-//! The object is where the image differs from the background, except where it only
-//! darkens it evenly in every channel: that is the object's shadow, which must not
-//! become part of the template. The largest such region, closed and with its holes
+//! The object is where the image differs from the background, except, in a colour
+//! image, where it only darkens it evenly in every channel: that is the object's
+//! shadow, which must not become part of the template (a monochrome image cannot
+//! tell a shadow from a dark part, and keeps both). The largest such region, closed and with its holes
 //! filled, is the object.
 
 use image::{DynamicImage, GenericImageView, GrayImage, Luma, RgbImage};
@@ -51,7 +52,12 @@ pub fn derive_mask(image: &DynamicImage, background: &DynamicImage) -> Result<Gr
     }
     let smooth = |i: &DynamicImage| -> RgbImage { imageproc::filter::gaussian_blur_f32(&i.to_rgb8(), SMOOTHING_SIGMA) };
     let (object, platform) = (smooth(image), smooth(background));
-    let change = GrayImage::from_fn(w, h, |x, y| Luma([change_at(&object.get_pixel(x, y).0, &platform.get_pixel(x, y).0)]));
+    // A shadow is told from a dark part only by colour: in a monochrome view every
+    // darker pixel may be the object.
+    let colour = is_colour(&platform);
+    let change = GrayImage::from_fn(w, h, |x, y| {
+        Luma([change_at(&object.get_pixel(x, y).0, &platform.get_pixel(x, y).0, colour)])
+    });
     let area = (w as usize * h as usize).max(1);
     // Most of the view changed: not this viewpoint's empty platform (or the light
     // changed), and Otsu's split of it would be meaningless.
@@ -61,8 +67,11 @@ pub fn derive_mask(image: &DynamicImage, background: &DynamicImage) -> Result<Gr
     }
     let level = imageproc::contrast::otsu_level(&change).max(MIN_CHANGE);
     let mut changed = imageproc::contrast::threshold(&change, level, imageproc::contrast::ThresholdType::Binary);
-    imageproc::morphology::close_mut(&mut changed, Norm::LInf, 3);
-    imageproc::morphology::open_mut(&mut changed, Norm::LInf, 2);
+    // Close gaps, then drop specks, at radii that follow the image size (3 and 2 px
+    // at 600 rows) so that a small image keeps its object's thin parts.
+    let radius = |per_rows: u32| (h / per_rows).clamp(1, 4) as u8;
+    imageproc::morphology::close_mut(&mut changed, Norm::LInf, radius(200));
+    imageproc::morphology::open_mut(&mut changed, Norm::LInf, radius(300));
     let mask = fill_holes(&largest_region(&changed));
     let pixels = mask.pixels().filter(|p| p.0[0] > 0).count();
     if pixels < area / 2000 + 16 {
@@ -74,15 +83,28 @@ pub fn derive_mask(image: &DynamicImage, background: &DynamicImage) -> Result<Gr
     Ok(mask)
 }
 
-/// How much a pixel changed from the background, 0 where the change is a shadow.
-fn change_at(object: &[u8; 3], platform: &[u8; 3]) -> u8 {
+/// Whether an image has colour: its channels differ by at least 3 levels on
+/// average (a grey platform seen in colour still does; a monochrome camera's
+/// image, stored as RGB, does not).
+fn is_colour(image: &RgbImage) -> bool {
+    let spread: u64 = image.pixels().map(|p| (p.0.iter().max().unwrap() - p.0.iter().min().unwrap()) as u64).sum();
+    spread >= 3 * (image.width() as u64 * image.height() as u64)
+}
+
+/// How much a pixel changed from the background; 0 where, in colour, the change
+/// is a shadow.
+fn change_at(object: &[u8; 3], platform: &[u8; 3], colour: bool) -> u8 {
+    let difference = (0..3).map(|c| object[c].abs_diff(platform[c])).max().unwrap_or(0);
+    if !colour {
+        return difference;
+    }
     let ratios = [0, 1, 2].map(|c| (object[c] as f32 + 1.0) / (platform[c] as f32 + 1.0));
     let (lo, hi) = ratios.iter().fold((f32::MAX, f32::MIN), |(a, b), &r| (a.min(r), b.max(r)));
     let mean = ratios.iter().sum::<f32>() / 3.0;
     if SHADOW_RATIO.contains(&mean) && hi - lo < SHADOW_SPREAD * mean.max(0.5) {
         return 0;
     }
-    (0..3).map(|c| object[c].abs_diff(platform[c])).max().unwrap_or(0)
+    difference
 }
 
 /// The largest 8-connected foreground region of a binary image.

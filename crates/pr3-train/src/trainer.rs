@@ -162,10 +162,19 @@ fn run(
             dataset.root.join("unlabeled").display()
         )));
     }
-    tch::manual_seed(cfg.seed as i64);
-    let mut vs = nn::VarStore::new(device);
-    let net = Pr3Net::new(&vs.root(), &net_cfg);
-    let awl = AdaptiveWeights::new(&(vs.root() / "awl"), 3);
+    let (mut vs, net, awl) = {
+        // libtorch has one random generator per process: two trainings starting
+        // at once (a service's workers, parallel tests) would draw each other's
+        // initial weights. Seeding and initialisation hold this lock; nothing after
+        // them draws from libtorch's generator.
+        static INITIALISING: std::sync::Mutex<()> = std::sync::Mutex::new(());
+        let _one_at_a_time = INITIALISING.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        tch::manual_seed(cfg.seed as i64);
+        let vs = nn::VarStore::new(device);
+        let net = Pr3Net::new(&vs.root(), &net_cfg);
+        let awl = AdaptiveWeights::new(&(vs.root() / "awl"), 3);
+        (vs, net, awl)
+    };
     let mut opt = nn::Adam::default().build(&vs, cfg.learning_rate)?;
 
     let steps_per_epoch = (cfg.train_samples / cfg.batch_size as u64) as usize;

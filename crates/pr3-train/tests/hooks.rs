@@ -100,3 +100,32 @@ fn a_cancelled_training_stops_and_writes_no_model() {
     let steps = recorder.events.into_inner().unwrap().iter().filter(|e| e.contains(" step ")).count();
     assert_eq!(steps, 3, "it stops at the next step");
 }
+
+#[test]
+fn a_stopped_training_resumes_after_the_last_epoch_it_finished() {
+    let dir = tempfile::tempdir().unwrap();
+    toy::write_toy_dataset(&dir.path().join("toy"), 4, 1, 2).unwrap();
+    let dataset = Dataset::load(&dir.path().join("toy")).unwrap();
+    let (cfg, checkpoints, out) = (small_config(), dir.path().join("checkpoints"), dir.path().join("model"));
+    // Stopped in the second epoch (its 4 steps make one epoch).
+    let first = Recorder { events: Mutex::default(), cancel: CancelToken::new(), cancel_after: Some(6) };
+    let hooks = Hooks { progress: &first, cancel: &first.cancel };
+    let stopped = pr3_train::train_resumable(&dataset, &cfg, tch::Device::Cpu, &out, hooks, &checkpoints);
+    assert!(matches!(stopped, Err(TrainError::Cancelled)), "{stopped:?}");
+    let second = Recorder { events: Mutex::default(), cancel: CancelToken::new(), cancel_after: None };
+    let hooks = Hooks { progress: &second, cancel: &second.cancel };
+    let report = pr3_train::train_resumable(&dataset, &cfg, tch::Device::Cpu, &out, hooks, &checkpoints).unwrap();
+    let events = second.events.into_inner().unwrap();
+    let supervised: Vec<&str> = events.iter().map(String::as_str).filter(|e| e.starts_with("train")).collect();
+    assert_eq!(supervised.first(), Some(&"train 1 start 4"), "epoch 0 is not trained again: {events:?}");
+    assert_eq!((report.epoch_losses.len(), report.steps), (2, 8), "counters go on from the checkpoint");
+    assert!(out.join("model.safetensors").is_file());
+
+    // Another configuration does not resume from this state: it starts over.
+    let other = TrainConfig { seed: 5, epochs: 1, ..cfg };
+    let third = Recorder { events: Mutex::default(), cancel: CancelToken::new(), cancel_after: None };
+    let hooks = Hooks { progress: &third, cancel: &third.cancel };
+    pr3_train::train_resumable(&dataset, &other, tch::Device::Cpu, &dir.path().join("other"), hooks, &checkpoints)
+        .unwrap();
+    assert!(third.events.into_inner().unwrap().iter().any(|e| e == "train 0 start 4"));
+}

@@ -25,38 +25,60 @@ fn annotation(dir: &std::path::Path, mask: bool) -> pb::SetAnnotationRequest {
     }
 }
 
+/// The bundled sample: a colour image with the object's shadow beside it.
+fn duck() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/duck")
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_mask_is_derived_from_the_background_and_each_change_is_a_revision() {
-    let (_tmp, data) = toy();
+    let data = duck();
     let state = tempfile::tempdir().unwrap();
     let server = spawn(training_service::Config::new(state.path())).await;
     let mut client = server.client().await;
-    let created = client.create_dataset(pb::CreateDatasetRequest { name: "toy".into() }).await.unwrap().into_inner();
+    let created = client.create_dataset(pb::CreateDatasetRequest { name: "duck".into() }).await.unwrap().into_inner();
     assert_eq!((created.revision, created.missing.len()), (1, 4), "{created:?}");
-    let again = client.create_dataset(pb::CreateDatasetRequest { name: "toy".into() }).await.unwrap_err();
+    let again = client.create_dataset(pb::CreateDatasetRequest { name: "duck".into() }).await.unwrap_err();
     assert_eq!(again.code(), Code::AlreadyExists);
 
+    let label: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(data.join("annotated/label.json")).unwrap()).unwrap();
+    let annotation = || pb::SetAnnotationRequest {
+        dataset: "duck".into(),
+        image: image(&data.join("annotated/image.png")),
+        label: Some(pb::ImagePose {
+            u: label["u"].as_f64().unwrap(),
+            v: label["v"].as_f64().unwrap(),
+            theta_deg: label["theta_deg"].as_f64().unwrap(),
+        }),
+        ..Default::default()
+    };
     // No mask and no background yet: nothing to derive one from.
-    let refused = client.set_annotation(annotation(&data, false)).await.unwrap_err();
+    let refused = client.set_annotation(annotation()).await.unwrap_err();
     assert_eq!((refused.code(), field_of(&refused)), (Code::InvalidArgument, "mask".into()), "{refused:?}");
-    let background = pb::SetBackgroundRequest { dataset: "toy".into(), image: image(&data.join("background.png")) };
+    let background = pb::SetBackgroundRequest { dataset: "duck".into(), image: image(&data.join("background.png")) };
     assert_eq!(client.set_background(background).await.unwrap().into_inner().revision, 2);
-    let annotated = client.set_annotation(annotation(&data, false)).await.unwrap().into_inner();
-    assert_eq!((annotated.revision, annotated.has_annotation, annotated.width, annotated.height), (3, true, 192, 128));
+    let annotated = client.set_annotation(annotation()).await.unwrap().into_inner();
+    assert_eq!((annotated.revision, annotated.has_annotation, annotated.width, annotated.height), (3, true, 896, 600));
     assert!(annotated.change.contains("derived"), "{}", annotated.change);
 
-    let stored = state.path().join("artifacts/datasets/toy/3/annotated/mask.png");
-    let (derived, drawn) = (image::open(stored).unwrap().to_luma8(), image::open(data.join("annotated/mask.png")).unwrap().to_luma8());
+    let stored = state.path().join("artifacts/datasets/duck/3");
+    let derived = image::open(stored.join("annotated/mask.png")).unwrap().to_luma8();
+    let drawn = image::open(data.join("annotated/mask.png")).unwrap().to_luma8();
     let (mut both, mut either) = (0, 0);
     for (a, b) in derived.pixels().zip(drawn.pixels()) {
         both += (a.0[0] >= 128 && b.0[0] >= 128) as u32;
         either += (a.0[0] >= 128 || b.0[0] >= 128) as u32;
     }
-    assert!(both as f64 / either as f64 > 0.8, "derived mask IoU {both}/{either} with the drawn one");
+    assert!(both as f64 / either as f64 > 0.98, "derived mask IoU {both}/{either} with the drawn one");
+    // Stored byte for byte, so that `pr3 train` on these files trains the same.
+    assert_eq!(std::fs::read(stored.join("background.png")).unwrap(), std::fs::read(data.join("background.png")).unwrap());
     // Revision 2 is untouched by revision 3.
-    assert!(!state.path().join("artifacts/datasets/toy/2/annotated").exists());
-    let first = client.get_dataset(pb::GetDatasetRequest { dataset: "toy".into(), revision: 1 }).await.unwrap().into_inner();
+    assert!(!state.path().join("artifacts/datasets/duck/2/annotated").exists());
+    let first = client.get_dataset(pb::GetDatasetRequest { dataset: "duck".into(), revision: 1 }).await.unwrap().into_inner();
     assert!(!first.has_background);
+    let listed = client.list_datasets(pb::ListDatasetsRequest {}).await.unwrap().into_inner().datasets;
+    assert_eq!(listed.iter().map(|d| (d.dataset.as_str(), d.revision)).collect::<Vec<_>>(), [("duck", 3)]);
     server.stop().await.unwrap();
 }
 
