@@ -1,5 +1,8 @@
 //! Test helpers shared by the crates and services: a complete model folder in
-//! seconds, for tests that need one to load, serve or predict with.
+//! seconds, for tests that need one to load, serve or predict with; real service
+//! processes and the real grpcurl ([`process`]).
+
+pub mod process;
 
 use std::path::Path;
 

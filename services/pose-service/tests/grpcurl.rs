@@ -6,75 +6,23 @@
 mod common;
 
 use base64::Engine;
-use std::io::{BufRead, BufReader, Write};
+use pr3_testkit::process::{grpcurl, ServiceProcess};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 
-const GRPCURL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../.venv-ur/grpcurl");
-
-struct Service {
-    child: Child,
-    addr: String,
-}
-
-impl Service {
-    fn start(model: &Path) -> Self {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_pose-service"))
-            .args(["--listen", "127.0.0.1:0", "--model", &format!("toy={}", model.display())])
-            .env("PR3_LOG", "warn")
-            .env("PR3_STATE_DIR", model.with_file_name("state"))
-            .stdout(Stdio::piped())
-            .spawn()
-            .expect("pose-service starts");
-        let mut line = String::new();
-        BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
-        let addr =
-            line.trim().strip_prefix("pose-service listening on ").unwrap_or_else(|| panic!("{line:?}")).to_owned();
-        Self { child, addr }
-    }
-}
-
-impl Drop for Service {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-    }
-}
-
-/// Runs grpcurl with `args` (and `stdin`), returning (success, stdout, stderr).
-fn grpcurl(args: &[&str], stdin: Option<&str>) -> (bool, String, String) {
-    let mut child = Command::new(GRPCURL)
-        .args(args)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap_or_else(|e| panic!("cannot run {GRPCURL} ({e}): run scripts/setup, which installs grpcurl"));
-    if let Some(text) = stdin {
-        child.stdin.take().unwrap().write_all(text.as_bytes()).unwrap();
-    }
-    drop(child.stdin.take());
-    let out = child.wait_with_output().unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+fn start(model: &Path) -> ServiceProcess {
+    let binary = Path::new(env!("CARGO_BIN_EXE_pose-service"));
+    ServiceProcess::start(binary, "pose-service", &["--model", &format!("toy={}", model.display())], &model.with_file_name("state"))
 }
 
 fn pr3_binary() -> PathBuf {
-    let pr3 = Path::new(env!("CARGO_BIN_EXE_pose-service")).with_file_name("pr3");
-    assert!(
-        pr3.is_file(),
-        "{} is missing: `cargo test --workspace` builds it (or `cargo build -p pr3-cli`)",
-        pr3.display()
-    );
-    pr3
+    pr3_testkit::process::pr3_binary(Path::new(env!("CARGO_BIN_EXE_pose-service")))
 }
 
 #[test]
 fn grpcurl_lists_describes_checks_health_and_estimates_as_pr3_predict_does() {
     let toy = common::toy(2);
-    let mut service = Service::start(&toy.model);
+    let mut service = start(&toy.model);
     let addr = service.addr.clone();
 
     // Health: NOT_SERVING while the model loads, then SERVING (bounded wait).

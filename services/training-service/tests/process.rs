@@ -9,65 +9,18 @@ mod common;
 use common::{quick_options, toy, upload, wait_for};
 use pr3_proto::v1 as pb;
 use pr3_proto::v1::training_service_client::TrainingServiceClient;
-use std::io::{BufRead, BufReader, Write};
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use pr3_testkit::process::{grpcurl, ServiceProcess};
+use std::path::Path;
+use std::process::Command;
 
-const GRPCURL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../.venv-ur/grpcurl");
-
-struct Service {
-    child: Child,
-    addr: String,
+fn start(state: &Path) -> ServiceProcess {
+    let binary = Path::new(env!("CARGO_BIN_EXE_training-service"));
+    ServiceProcess::start(binary, "training-service", &["--progress-interval", "200ms"], state)
 }
 
-impl Service {
-    fn start(state: &Path) -> Self {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_training-service"))
-            .args(["--listen", "127.0.0.1:0", "--progress-interval", "200ms"])
-            .env("PR3_LOG", "warn")
-            .env("PR3_STATE_DIR", state)
-            .stdout(Stdio::piped())
-            .spawn()
-            .expect("training-service starts");
-        let mut line = String::new();
-        BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
-        let addr =
-            line.trim().strip_prefix("training-service listening on ").unwrap_or_else(|| panic!("{line:?}")).to_owned();
-        Self { child, addr }
-    }
-
-    fn url(&self) -> String {
-        format!("http://{}", self.addr)
-    }
-
-    async fn client(&self) -> TrainingServiceClient<tonic::transport::Channel> {
-        common::wait_until_serving(&self.url()).await;
-        TrainingServiceClient::connect(self.url()).await.unwrap()
-    }
-}
-
-impl Drop for Service {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-/// Runs grpcurl with `args` (and `stdin`), returning (success, stdout, stderr).
-fn grpcurl(args: &[&str], stdin: Option<&str>) -> (bool, String, String) {
-    let mut child = Command::new(GRPCURL)
-        .args(args)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap_or_else(|e| panic!("cannot run {GRPCURL} ({e}): run scripts/setup, which installs grpcurl"));
-    if let Some(text) = stdin {
-        child.stdin.take().unwrap().write_all(text.as_bytes()).unwrap();
-    }
-    drop(child.stdin.take());
-    let out = child.wait_with_output().unwrap();
-    (out.status.success(), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+async fn client(service: &ServiceProcess) -> TrainingServiceClient<tonic::transport::Channel> {
+    common::wait_until_serving(&service.url()).await;
+    TrainingServiceClient::connect(service.url()).await.unwrap()
 }
 
 /// grpcurl prints a server stream as JSON objects one after another.
@@ -75,19 +28,13 @@ fn json_stream(text: &str) -> Vec<serde_json::Value> {
     serde_json::Deserializer::from_str(text).into_iter().map(|v| v.unwrap()).collect()
 }
 
-fn pr3_binary() -> PathBuf {
-    let pr3 = Path::new(env!("CARGO_BIN_EXE_training-service")).with_file_name("pr3");
-    assert!(pr3.is_file(), "{} is missing: `cargo test --workspace` builds it (or `cargo build -p pr3-cli`)", pr3.display());
-    pr3
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn grpcurl_trains_what_pr3_train_trains_and_a_killed_job_resumes_after_a_restart() {
     let (tmp, data) = toy();
     let state = tmp.path().join("state");
-    let service = Service::start(&state);
+    let service = start(&state);
     let addr = service.addr.clone();
-    let mut client = service.client().await;
+    let mut client = client(&service).await;
 
     let (ok, out, err) = grpcurl(&["-plaintext", &addr, "list"], None);
     assert!(ok, "{err}");
@@ -124,7 +71,7 @@ async fn grpcurl_trains_what_pr3_train_trains_and_a_killed_job_resumes_after_a_r
 
     // The real `pr3 train` on the same folder, seed and options.
     let direct = tmp.path().join("direct");
-    let trained = Command::new(pr3_binary())
+    let trained = Command::new(pr3_testkit::process::pr3_binary(Path::new(env!("CARGO_BIN_EXE_training-service"))))
         .args(["train", "--dataset", data.to_str().unwrap(), "--out", direct.to_str().unwrap()])
         .args(["--seed", "3", "--epochs", "1", "--samples", "16", "--no-ssf"])
         .output()
@@ -141,8 +88,8 @@ async fn grpcurl_trains_what_pr3_train_trains_and_a_killed_job_resumes_after_a_r
     wait_for(&mut client, &job.id, |p| p.epoch == 2 && p.step >= 2).await;
     drop(client);
     drop(service); // SIGKILL: no drain, no chance to write anything
-    let service = Service::start(&state);
-    let mut client = service.client().await;
+    let service = start(&state);
+    let mut client = client(&service).await;
     let found = client.get_job(pb::GetJobRequest { job_id: job.id.clone() }).await.unwrap().into_inner();
     assert_eq!(found.state(), pb::JobState::Interrupted, "{found:?}");
     assert!(found.error.contains("ResumeJob"), "{}", found.error);
