@@ -18,7 +18,7 @@ fn start(state: &Path) -> ServiceProcess {
     ServiceProcess::start(binary, "training-service", &["--progress-interval", "200ms"], state)
 }
 
-async fn client(service: &ServiceProcess) -> TrainingServiceClient<tonic::transport::Channel> {
+async fn connect(service: &ServiceProcess) -> TrainingServiceClient<tonic::transport::Channel> {
     common::wait_until_serving(&service.url()).await;
     TrainingServiceClient::connect(service.url()).await.unwrap()
 }
@@ -34,7 +34,7 @@ async fn grpcurl_trains_what_pr3_train_trains_and_a_killed_job_resumes_after_a_r
     let state = tmp.path().join("state");
     let service = start(&state);
     let addr = service.addr.clone();
-    let mut client = client(&service).await;
+    let mut client = connect(&service).await;
 
     let (ok, out, err) = grpcurl(&["-plaintext", &addr, "list"], None);
     assert!(ok, "{err}");
@@ -89,7 +89,7 @@ async fn grpcurl_trains_what_pr3_train_trains_and_a_killed_job_resumes_after_a_r
     drop(client);
     drop(service); // SIGKILL: no drain, no chance to write anything
     let service = start(&state);
-    let mut client = client(&service).await;
+    let mut client = connect(&service).await;
     let found = client.get_job(pb::GetJobRequest { job_id: job.id.clone() }).await.unwrap().into_inner();
     assert_eq!(found.state(), pb::JobState::Interrupted, "{found:?}");
     assert!(found.error.contains("ResumeJob"), "{}", found.error);
