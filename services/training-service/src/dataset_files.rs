@@ -47,7 +47,14 @@ impl DatasetFiles {
         let lock = self.lock(name);
         let _held = lock.lock().await;
         match self.db.revision(name, None).await {
-            Ok(_) => return Err(self.db.create_dataset(name).await.unwrap_err().into()),
+            Ok(_) => {
+                return Err(StoreError::AlreadyExists {
+                    kind: "data set",
+                    name: name.into(),
+                    detail: "change it with SetAnnotation, SetBackground, SetFacts or AddUnlabeledImages".into(),
+                }
+                .into())
+            }
             Err(StoreError::NotFound { .. }) => {}
             Err(e) => return Err(e.into()),
         }
