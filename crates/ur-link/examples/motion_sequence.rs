@@ -6,8 +6,8 @@
 
 use std::time::{Duration, Instant};
 use ur_kinematics::TcpPose;
-use ur_link::script::send_program;
-use ur_link::{MotionClient, Tolerance, CONTROL_PROGRAM};
+use ur_link::{upload_control_program, MotionClient, Tolerance};
+use ur_rtde::control_program::DEFAULT_WATCHDOG_S;
 use ur_rtde::modes::RobotMode;
 use ur_sim::{Ports, Simulator};
 
@@ -16,8 +16,8 @@ async fn main() {
     let timeout = Duration::from_secs(10);
     let sim = Simulator::start(&Ports::ephemeral()).await.unwrap();
     sim.state.lock().unwrap().robot_mode = RobotMode::Running;
-    send_program(&sim.script_addr().to_string(), CONTROL_PROGRAM, timeout).await.unwrap();
-    tokio::time::sleep(Duration::from_millis(300)).await;
+    let (script, rtde) = (sim.script_addr().to_string(), sim.rtde_addr().to_string());
+    upload_control_program(&script, &rtde, DEFAULT_WATCHDOG_S, timeout).await.unwrap();
     let mut client = MotionClient::connect(&sim.rtde_addr().to_string(), timeout).await.unwrap();
     let home = client.tcp_pose().0;
     let tol = Tolerance::default();

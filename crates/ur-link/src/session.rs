@@ -46,9 +46,17 @@ impl RtdeConfig {
             outputs,
             inputs: vec![],
             timeout: Duration::from_secs(2),
-            stale_after: Duration::from_millis(100),
+            stale_after: stale_after_for(frequency),
         }
     }
+}
+
+/// How long a stream at `frequency` Hz may go without a package before it counts as
+/// stale: ten periods, and never under 100 ms (scheduling jitter on a busy client
+/// host is tens of milliseconds; a 10 Hz stream gets a second).
+pub fn stale_after_for(frequency: f64) -> Duration {
+    let periods = if frequency.is_finite() && frequency > 0.0 { 10.0 / frequency } else { 1.0 };
+    Duration::from_secs_f64(periods.max(0.1))
 }
 
 /// Why a session failed.
@@ -71,6 +79,10 @@ pub enum RtdeError {
     Recipe { address: String, what: &'static str, source: CodecError },
     #[error("RTDE at {address}: no data package for {seconds:.3} s (stale stream)")]
     Stale { address: String, seconds: f64 },
+    /// Inputs another client (or a fieldbus adapter) writes; a connection that just
+    /// closed keeps its inputs a moment longer.
+    #[error("RTDE at {address}: inputs in use by another client or a fieldbus adapter: {}", fields.join(", "))]
+    InUse { address: String, fields: Vec<String> },
 }
 
 impl RtdeError {
@@ -177,6 +189,15 @@ impl RtdeSession {
         for names in &cfg.inputs {
             match s.request(Package::SetupInputs { names: names.clone() }, "input setup").await? {
                 Package::SetupInputsReply { recipe_id, answers } => {
+                    let in_use: Vec<String> = names
+                        .iter()
+                        .zip(&answers)
+                        .filter(|(_, a)| matches!(a, ur_rtde::SetupAnswer::InUse))
+                        .map(|(n, _)| n.clone())
+                        .collect();
+                    if !in_use.is_empty() {
+                        return Err(RtdeError::InUse { address: s.reader.address.clone(), fields: in_use });
+                    }
                     let recipe = Recipe::from_setup(names, recipe_id, &answers).map_err(|source| {
                         RtdeError::Recipe { address: s.reader.address.clone(), what: "input", source }
                     })?;
@@ -215,9 +236,21 @@ impl RtdeSession {
         (self.reader, self.writer)
     }
 
+    /// Sends a request and returns its reply. The guide lets a controller send a
+    /// text message at any time, the handshake included: it is logged and skipped,
+    /// as UR's own client skips it.
     async fn request(&mut self, package: Package, what: &str) -> Result<Package, RtdeError> {
         self.writer.write(&package, what).await?;
-        self.reader.read_package(what, self.reader.timeout).await
+        let deadline = tokio::time::Instant::now() + self.reader.timeout;
+        loop {
+            let left = deadline.saturating_duration_since(tokio::time::Instant::now());
+            match self.reader.read_package(what, left).await? {
+                Package::TextMessage { message, source, level } => {
+                    tracing::warn!(address = %self.reader.address, ?level, %source, "controller during {what}: {message}");
+                }
+                reply => return Ok(reply),
+            }
+        }
     }
 }
 

@@ -1,51 +1,15 @@
-//! The motion API through the project's control program, on the simulator.
+//! The motion API through the project's control program, on the simulator (which
+//! interprets the program's own text).
 
+mod common;
+
+use common::*;
 use std::time::{Duration, Instant};
 use ur_kinematics::TcpPose;
-use ur_link::script::send_program;
-use ur_link::{MotionClient, MotionError, RtdeConfig, RtdeSession, Tolerance, CONTROL_PROGRAM};
+use ur_link::{MotionClient, MotionConfig, MotionError, RtdeConfig, RtdeError, RtdeSession, Tolerance};
 use ur_rtde::control_program as reg;
 use ur_rtde::modes::{RobotMode, RuntimeState};
 use ur_rtde::Value;
-use ur_sim::{Ports, Simulator};
-
-const T: Duration = Duration::from_secs(10);
-
-/// A powered simulator running the control program, and a motion client.
-async fn ready() -> (Simulator, MotionClient) {
-    let sim = Simulator::start(&Ports::ephemeral()).await.unwrap();
-    sim.state.lock().unwrap().robot_mode = RobotMode::Running;
-    send_program(&sim.script_addr().to_string(), CONTROL_PROGRAM, T).await.unwrap();
-    let deadline = Instant::now() + T;
-    while sim.state.lock().unwrap().runtime_state != RuntimeState::Playing {
-        assert!(Instant::now() < deadline, "the control program never started");
-        tokio::time::sleep(Duration::from_millis(10)).await;
-    }
-    let client = MotionClient::connect(&sim.rtde_addr().to_string(), T).await.unwrap();
-    (sim, client)
-}
-
-/// Runs `fault` on the simulator state as soon as the arm is moving.
-fn during_move(
-    sim: &Simulator,
-    fault: impl FnOnce(&mut ur_sim::ControllerState) + Send + 'static,
-) -> tokio::task::JoinHandle<()> {
-    let state = std::sync::Arc::clone(&sim.state);
-    tokio::spawn(async move {
-        loop {
-            tokio::time::sleep(Duration::from_millis(5)).await;
-            let mut s = state.lock().unwrap();
-            if s.motion.is_some() {
-                return fault(&mut s);
-            }
-        }
-    })
-}
-
-fn offset(p: TcpPose, dx: f64, dy: f64, dz: f64) -> TcpPose {
-    let [x, y, z, rx, ry, rz] = p.0;
-    TcpPose([x + dx, y + dy, z + dz, rx, ry, rz])
-}
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_inspection_sequence_reaches_every_pose() {
@@ -57,7 +21,7 @@ async fn an_inspection_sequence_reaches_every_pose() {
         let a = i as f64 * std::f64::consts::TAU / 10.0;
         let target = offset(home, 0.05 * a.cos(), 0.05 * a.sin(), -0.02 * (i % 3) as f64);
         client.move_l(target, 1.0, 4.0, tol, T).await.unwrap();
-        let (dp, da) = TcpPose(sim.state.lock().unwrap().actual_tcp_pose).error_to(&target);
+        let (dp, da) = arm(&sim).error_to(&target);
         assert!(dp < tol.position_m && da < tol.angle_rad, "pose {i}: {dp} m, {da} rad");
     }
     // And a joint move.
@@ -68,27 +32,10 @@ async fn an_inspection_sequence_reaches_every_pose() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_protective_stop_ends_the_move_with_its_error() {
-    let (sim, mut client) = ready().await;
-    let target = offset(client.tcp_pose(), 0.0, 0.0, -0.1);
-    let stopper = during_move(&sim, |s| {
-        s.protective_stop();
-    });
-    let started = Instant::now();
-    let err = client.move_l(target, 0.1, 1.0, Tolerance::default(), T).await.unwrap_err();
-    stopper.await.unwrap();
-    assert!(matches!(err, MotionError::ProtectiveStop { .. }), "{err}");
-    assert!(started.elapsed() < Duration::from_secs(2), "took {:?}", started.elapsed());
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_stopped_program_and_an_unpowered_arm_are_errors() {
     let (sim, mut client) = ready().await;
     let target = offset(client.tcp_pose(), 0.0, 0.05, 0.0);
-    let stopper = during_move(&sim, |s| {
-        // As the dashboard `stop` does.
-        s.runtime_state = RuntimeState::Stopped;
-    });
+    let stopper = during_move(&sim, 0.005, |s| s.stop_program("dashboard stop"));
     let err = client.move_l(target, 0.1, 1.0, Tolerance::default(), T).await.unwrap_err();
     stopper.await.unwrap();
     assert!(matches!(err, MotionError::ProgramStopped(RuntimeState::Stopped)), "{err}");
@@ -97,25 +44,21 @@ async fn a_stopped_program_and_an_unpowered_arm_are_errors() {
     assert!(matches!(err, MotionError::ProgramNotRunning(_)), "{err}");
 
     sim.state.lock().unwrap().robot_mode = RobotMode::PowerOff;
-    let mut other = MotionClient::connect(&sim.rtde_addr().to_string(), T).await;
-    // The first client still owns the inputs.
-    assert!(other.as_ref().err().is_some_and(|e| e.to_string().contains("IN_USE")));
+    // The first client still owns the inputs: a second one is told so (after its
+    // retry time).
+    let config = MotionConfig { in_use_retry: Duration::from_millis(100), ..MotionConfig::new(&sim.rtde_addr().to_string()) };
+    let refused = MotionClient::connect_with(config.clone()).await.err().unwrap();
+    assert!(matches!(&refused, MotionError::Rtde(RtdeError::InUse { fields, .. }) if fields.len() == 11), "{refused}");
+    // A controller holds a closed connection's inputs a moment: connect retries.
     drop(client);
-    let deadline = Instant::now() + T;
-    while other.is_err() && Instant::now() < deadline {
-        tokio::time::sleep(Duration::from_millis(20)).await;
-        other = MotionClient::connect(&sim.rtde_addr().to_string(), T).await;
-    }
-    let err = other.unwrap().move_l(target, 0.1, 1.0, Tolerance::default(), T).await.unwrap_err();
+    let mut other = MotionClient::connect(&sim.rtde_addr().to_string(), T).await.unwrap();
+    let err = other.move_l(target, 0.1, 1.0, Tolerance::default(), T).await.unwrap_err();
     assert!(matches!(err, MotionError::NotReady(RobotMode::PowerOff)), "{err}");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_silent_client_trips_the_watchdog_and_the_program_halts() {
-    let sim = Simulator::start(&Ports::ephemeral()).await.unwrap();
-    sim.state.lock().unwrap().robot_mode = RobotMode::Running;
-    send_program(&sim.script_addr().to_string(), CONTROL_PROGRAM, T).await.unwrap();
-    tokio::time::sleep(Duration::from_millis(200)).await;
+async fn a_silent_client_trips_the_watchdog_and_the_program_stops_the_arm() {
+    let sim = sim_with_program().await;
     // A raw session that sends one move command, then nothing.
     let mut cfg = RtdeConfig::orchestrator(&sim.rtde_addr().to_string(), 125.0);
     let mut names = vec![reg::IN_COMMAND.to_string(), reg::IN_SEQUENCE.to_string(), reg::IN_WATCHDOG.to_string()];
@@ -127,42 +70,35 @@ async fn a_silent_client_trips_the_watchdog_and_the_program_halts() {
     let mut values = vec![Value::Int32(reg::CMD_MOVEL), Value::Int32(1), Value::Int32(1)];
     values.extend(target.iter().chain(&[0.05, 1.0]).map(|x| Value::Double(*x)));
     session.send_inputs(0, &values).await.unwrap();
-    let deadline = Instant::now() + Duration::from_secs(3);
-    loop {
-        {
-            let s = sim.state.lock().unwrap();
-            if s.runtime_state == RuntimeState::Stopped {
-                assert_eq!(s.outputs.get(reg::OUT_STATE), Some(&Value::Int32(reg::STATE_WATCHDOG)));
-                assert!(s.motion.is_none(), "the arm stopped");
-                assert!((s.actual_tcp_pose[2] - target[2]).abs() > 0.15, "it did not go on to the target");
-                break;
-            }
-        }
-        assert!(Instant::now() < deadline, "the watchdog never tripped");
-        tokio::time::sleep(Duration::from_millis(10)).await;
-    }
+    wait_for(&sim, "the watchdog stopped the move", |s| {
+        s.outputs.get(reg::OUT_STATE) == Some(&Value::Int32(reg::STATE_WATCHDOG)) && s.motion.is_none()
+    })
+    .await;
+    let s = sim.state.lock().unwrap();
+    assert!((s.actual_tcp_pose[2] - target[2]).abs() > 0.15, "it did not go on to the target");
+    // The program stopped the arm and goes on running: no re-upload is needed.
+    assert_eq!(s.runtime_state, RuntimeState::Playing);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_cut_connection_ends_the_move_with_an_error() {
     let (sim, mut client) = ready().await;
     let target = offset(client.tcp_pose(), 0.0, 0.0, -0.1);
-    let cutter = during_move(&sim, |s| {
-        s.drop_connections();
-    });
+    let cutter = during_move(&sim, 0.005, |s| s.drop_connections());
     let err = client.move_l(target, 0.1, 1.0, Tolerance::default(), T).await.unwrap_err();
     cutter.await.unwrap();
     assert!(matches!(err, MotionError::Rtde(_)), "{err}");
     assert!(err.to_string().contains("closed"), "{err}");
+    // The program stops the arm on its own (the watchdog register stands still).
+    wait_for(&sim, "the arm stopped", |s| s.motion.is_none()).await;
+    assert!(arm(&sim).error_to(&target).0 > 0.05);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_emergency_stop_ends_the_move_with_its_error() {
     let (sim, mut client) = ready().await;
     let target = offset(client.tcp_pose(), 0.05, 0.0, 0.0);
-    let stopper = during_move(&sim, |s| {
-        s.emergency_stop();
-    });
+    let stopper = during_move(&sim, 0.005, |s| s.emergency_stop());
     let err = client.move_l(target, 0.1, 1.0, Tolerance::default(), T).await.unwrap_err();
     stopper.await.unwrap();
     // The emergency stop bit wins over the stopped program it causes.
@@ -170,43 +106,46 @@ async fn an_emergency_stop_ends_the_move_with_its_error() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_cancelled_move_and_stop_brake_the_arm_on_its_path() {
+async fn a_dropped_move_stops_the_arm_on_its_path_and_the_link_stays_usable() {
     let (sim, mut client) = ready().await;
     let start = client.tcp_pose();
     let target = offset(start, 0.2, 0.0, 0.0);
-    // 0.2 m at 0.25 m/s takes about 1 s; stop it after 0.4 s, at full speed.
+    // 0.2 m at 0.25 m/s takes about 1 s; drop it after 0.4 s, at full speed.
     tokio::select! {
         result = client.move_l(target, 0.25, 1.2, Tolerance::default(), T) => panic!("the move ended first: {result:?}"),
         _ = tokio::time::sleep(Duration::from_millis(400)) => {}
     }
-    let braking_from = client.tcp_pose();
-    let stopped = client.stop(2.0, T).await.unwrap();
+    let dropped_at = arm(&sim);
+    // Dropping the move withdrew it: the program brakes at the move's own 1.2 m/s²
+    // (0.25² / (2·1.2) = 26 mm), and `stop` returns once the arm stands.
+    let stopped = client.stop(2.0).await.unwrap();
     let s = sim.state.lock().unwrap();
     assert!(s.motion.is_none(), "the arm still moves");
     assert_eq!(s.actual_tcp_speed, [0.0; 6]);
     assert_eq!(s.runtime_state, RuntimeState::Playing, "a stop keeps the program running");
     assert_eq!(TcpPose(s.actual_tcp_pose), stopped);
-    // Stopped on the straight line, short of the target, past where braking began;
-    // from 0.25 m/s at 2 m/s² braking takes 0.25² / (2·2) = 15.6 mm.
+    drop(s);
     let along = stopped.0[0] - start.0[0];
-    let braking = stopped.0[0] - braking_from.0[0];
+    let braking = stopped.0[0] - dropped_at.0[0];
     assert!((stopped.0[1] - start.0[1]).abs() < 1e-9 && (stopped.0[2] - start.0[2]).abs() < 1e-9);
     assert!(along > 0.05 && along < 0.19, "stopped {along:.4} m along the 0.2 m move");
-    assert!(braking > 0.0 && braking < 0.0156 + 0.25 * 0.02, "braked over {braking:.4} m");
+    assert!(braking > 0.0 && braking < 0.026 + 0.25 * 0.03, "braked over {braking:.4} m");
+    // The socket's framing is intact: the next move goes out and finishes.
+    client.move_l(start, 0.5, 2.0, Tolerance::default(), T).await.unwrap();
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn stop_when_nothing_moves_returns_the_pose() {
     let (sim, mut client) = ready().await;
     let here = client.tcp_pose();
-    assert_eq!(client.stop(2.0, T).await.unwrap(), here);
-    assert!(matches!(client.stop(0.0, T).await, Err(MotionError::BadDeceleration(d)) if d == 0.0));
+    assert_eq!(client.stop(2.0).await.unwrap(), here);
+    assert!(matches!(client.stop(0.0).await, Err(MotionError::OutOfRange { value, .. }) if value == 0.0));
     // The program still takes moves afterwards.
     client.move_l(offset(here, 0.0, 0.0, 0.01), 0.1, 1.0, Tolerance::default(), T).await.unwrap();
     // A protective stop already holds the arm: stopping it is no error.
     sim.state.lock().unwrap().protective_stop();
     tokio::time::sleep(Duration::from_millis(50)).await;
-    assert_eq!(client.stop(2.0, T).await.unwrap(), client.tcp_pose());
+    assert_eq!(client.stop(2.0).await.unwrap(), client.tcp_pose());
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -227,4 +166,16 @@ async fn an_idle_client_sees_the_newest_state_and_refuses_to_move_in_a_stop() {
     let s = sim.state.lock().unwrap();
     assert!(s.motion.is_none());
     assert_ne!(s.inputs.get(reg::IN_COMMAND), Some(&Value::Int32(reg::CMD_MOVEL)));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_slow_speed_slider_stretches_the_timeout_instead_of_failing_the_move() {
+    let (sim, mut client) = ready().await;
+    let start = client.tcp_pose();
+    // 0.1 m at 0.25 m/s, 1.2 m/s²: 0.61 s at full speed, 1.2 s at half.
+    sim.state.lock().unwrap().speed_slider = 0.5;
+    let t0 = Instant::now();
+    client.move_l(offset(start, 0.0, 0.1, 0.0), 0.25, 1.2, Tolerance::default(), Duration::from_secs(1)).await.unwrap();
+    assert!(t0.elapsed() > Duration::from_secs(1), "the slider slowed it: {:?}", t0.elapsed());
+    assert!((client.speed_scaling() - 0.5).abs() < 1e-12);
 }

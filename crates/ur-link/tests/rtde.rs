@@ -54,14 +54,14 @@ async fn refused_recipes_name_their_fields() {
     writer.inputs = vec![vec!["input_int_register_24".into(), "input_double_register_24".into()]];
     let mut first = RtdeSession::connect(&writer).await.unwrap();
     first.send_inputs(0, &[Value::Int32(3), Value::Double(0.25)]).await.unwrap();
-    let err = RtdeSession::connect(&writer).await.err().unwrap().to_string();
-    assert!(err.contains("input_int_register_24 (IN_USE"), "{err}");
+    let err = RtdeSession::connect(&writer).await.err().unwrap();
+    assert!(matches!(&err, RtdeError::InUse { fields, .. } if fields == &["input_int_register_24", "input_double_register_24"]), "{err}");
     // A register a fieldbus adapter holds, likewise.
     state.lock().unwrap().fieldbus.insert("input_int_register_25".into());
     let mut plc = RtdeConfig::orchestrator(&address, 125.0);
     plc.inputs = vec![vec!["input_int_register_25".into()]];
     let err = RtdeSession::connect(&plc).await.err().unwrap().to_string();
-    assert!(err.contains("input_int_register_25 (IN_USE"), "{err}");
+    assert!(err.contains("in use by another client or a fieldbus adapter: input_int_register_25"), "{err}");
     // The first writer's values reached the controller.
     let deadline = Instant::now() + Duration::from_secs(2);
     while state.lock().unwrap().inputs.get("input_int_register_24") != Some(&Value::Int32(3)) {
@@ -169,4 +169,63 @@ async fn a_slow_controller_times_out_within_the_bound() {
     assert!(matches!(err, RtdeError::Timeout { .. }), "{err}");
     assert!(err.to_string().contains("protocol version timed out"), "{err}");
     assert!(started.elapsed() < Duration::from_millis(700), "took {:?}", started.elapsed());
+}
+
+/// A controller "may at any time send a text message" (RTDE guide), the handshake
+/// included: a fake controller that answers every request with a text message
+/// first, as UR's own client tolerates.
+#[tokio::test]
+async fn text_messages_during_the_handshake_are_skipped() {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    use ur_rtde::{decode, encode, Direction, Package, SetupAnswer, WarningLevel};
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let address = listener.local_addr().unwrap().to_string();
+    let server = tokio::spawn(async move {
+        let (mut stream, _) = listener.accept().await.unwrap();
+        let mut buf = Vec::new();
+        let mut chunk = [0u8; 4096];
+        let mut send = Vec::new();
+        loop {
+            let n = stream.read(&mut chunk).await.unwrap();
+            if n == 0 {
+                return;
+            }
+            buf.extend_from_slice(&chunk[..n]);
+            while let Some((package, used)) = decode(Direction::ToController, &buf).unwrap() {
+                buf.drain(..used);
+                let note = Package::TextMessage {
+                    message: "safety checksum changed".into(),
+                    source: "controller".into(),
+                    level: WarningLevel::Info,
+                };
+                send.push(note);
+                send.push(match package {
+                    Package::RequestProtocolVersion { .. } => Package::ProtocolVersionReply { accepted: true },
+                    Package::GetControllerVersion => Package::ControllerVersion { major: 5, minor: 15, bugfix: 0, build: 1 },
+                    Package::SetupOutputs { names, .. } => Package::SetupOutputsReply {
+                        recipe_id: 1,
+                        answers: names.iter().map(|_| SetupAnswer::Type(ur_rtde::FieldType::Double)).collect(),
+                    },
+                    Package::Start => Package::StartReply { accepted: true },
+                    other => panic!("unexpected {other:?}"),
+                });
+                for p in send.drain(..) {
+                    stream.write_all(&encode(&p).unwrap()).await.unwrap();
+                }
+            }
+        }
+    });
+    let mut cfg = RtdeConfig::orchestrator(&address, 125.0);
+    cfg.outputs = vec!["timestamp".into()];
+    let session = RtdeSession::connect(&cfg).await.unwrap();
+    assert_eq!(session.controller_version, (5, 15, 0, 1));
+    drop(session);
+    server.await.unwrap();
+}
+
+#[test]
+fn the_stale_limit_follows_the_frequency() {
+    assert_eq!(ur_link::stale_after_for(500.0), Duration::from_millis(100));
+    assert_eq!(ur_link::stale_after_for(10.0), Duration::from_secs(1));
+    assert_eq!(ur_link::stale_after_for(50.0), Duration::from_millis(200));
 }

@@ -79,7 +79,11 @@ impl CameraService for SimulatedCamera {
         };
         // The exposure: the pose and time of this instant; rendering comes after,
         // off the async threads and without holding the controller's state.
-        let tcp = TcpPose(self.state.lock().expect("controller state lock").actual_tcp_pose);
+        // The camera is on the flange: the TCP pose less the active TCP offset.
+        let tcp = {
+            let s = self.state.lock().expect("controller state lock");
+            TcpPose::from_isometry(&(TcpPose(s.actual_tcp_pose).to_isometry() * s.tcp().inverse()))
+        };
         let capture_time = std::time::SystemTime::now();
         let frame_number = self.frames.fetch_add(1, Ordering::Relaxed) + 1;
         let scene = Arc::clone(&self.scene);

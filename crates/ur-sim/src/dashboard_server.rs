@@ -62,7 +62,7 @@ fn answer(command: &str, state: &SharedState) -> String {
         }
         "power off" => {
             s.robot_mode = RobotMode::PowerOff;
-            s.runtime_state = RuntimeState::Stopped;
+            s.stop_program("power off");
             "Powering off".into()
         }
         "brake release" => {
@@ -71,17 +71,22 @@ fn answer(command: &str, state: &SharedState) -> String {
             }
             "Brake releasing".into()
         }
+        // A paused program continues where it was, the motion it was doing included.
+        "play" if s.runtime_state == RuntimeState::Paused => match s.resume() {
+            Ok(()) => "Starting program".into(),
+            Err(_) => "Failed to execute: play".into(),
+        },
         "play" if s.loaded_program.is_some() && s.safety_mode.allows_motion() && s.robot_mode == RobotMode::Running => {
             s.runtime_state = RuntimeState::Playing;
             "Starting program".into()
         }
         "play" => "Failed to execute: play".into(),
         "stop" => {
-            s.runtime_state = RuntimeState::Stopped;
+            s.stop_program("dashboard stop");
             "Stopped".into()
         }
         "pause" if s.runtime_state == RuntimeState::Playing => {
-            s.runtime_state = RuntimeState::Paused;
+            s.pause();
             "Pausing program".into()
         }
         "pause" => "Failed to execute: pause".into(),

@@ -7,6 +7,7 @@ pub mod camera_server;
 pub mod clock;
 pub mod dashboard_server;
 pub mod fields;
+pub mod motion;
 pub mod program;
 pub mod rtde_server;
 pub mod scene;
@@ -14,6 +15,7 @@ pub mod script_server;
 pub mod server;
 pub mod simulator;
 pub mod state;
+pub mod urscript;
 
 pub use server::TcpServer;
 pub use simulator::{Ports, Simulator};

@@ -8,10 +8,13 @@ use std::sync::Arc;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 use tokio::sync::watch;
-use ur_rtde::{decode, encode, Direction, Package, Recipe, SetupAnswer, WarningLevel, PROTOCOL_VERSION};
+use ur_rtde::{decode, encode, Direction, Package, Recipe, SetupAnswer, Value, WarningLevel, PROTOCOL_VERSION};
 
 /// The controller version the simulator reports (an e-Series on 5.15).
 pub const CONTROLLER_VERSION: (u32, u32, u32, u32) = (5, 15, 0, 12345);
+
+/// How long a closed connection's inputs stay IN_USE.
+pub const IN_USE_RELEASE: std::time::Duration = std::time::Duration::from_millis(100);
 
 /// Starts the RTDE server on `bind`; data packages follow the control cycles of
 /// `cycles` (see [`crate::clock`]).
@@ -168,6 +171,14 @@ impl Session {
                     for ((name, _), value) in recipe.expect("found").fields.iter().zip(values) {
                         state.inputs.insert(name.clone(), value);
                     }
+                    // The speed slider, where the recipe's mask says to set it.
+                    if let (Some(Value::Uint32(mask)), Some(Value::Double(f))) =
+                        (state.inputs.get("speed_slider_mask"), state.inputs.get("speed_slider_fraction"))
+                    {
+                        if mask & 1 == 1 && f.is_finite() {
+                            state.speed_slider = f.clamp(0.0, 1.0);
+                        }
+                    }
                 }
                 (vec![], None)
             }
@@ -187,9 +198,13 @@ impl Session {
         recipe.encode(&values).ok()
     }
 
-    /// Gives up this connection's inputs.
+    /// Gives up this connection's inputs, a moment after it closed, as a controller
+    /// does (a client that reconnects at once is told IN_USE and must retry).
     fn release(&self) {
-        let mut state = self.state.lock().expect("state lock");
-        state.owners.retain(|_, owner| *owner != self.id);
+        let (state, id) = (Arc::clone(&self.state), self.id);
+        tokio::spawn(async move {
+            tokio::time::sleep(IN_USE_RELEASE).await;
+            state.lock().expect("state lock").owners.retain(|_, owner| *owner != id);
+        });
     }
 }

@@ -40,21 +40,32 @@ async fn serve(mut stream: TcpStream, state: SharedState) {
     }
 }
 
-/// Starts a received program: the controller runs the last `def … end` it got.
+/// Starts a received program: the controller runs the last `def … end` it got,
+/// replacing the one that runs. A program the controller cannot compile is refused
+/// (the old one stops all the same) with the line named in the log; in local
+/// control every script is dropped, as a controller drops it, and only the log says
+/// so.
 fn run(text: &[u8], state: &SharedState) {
     let program = String::from_utf8_lossy(text).into_owned();
     let mut s = state.lock().expect("state lock");
-    if program.trim_start().starts_with("def ") && program.trim_end().ends_with("end") {
-        s.runtime_state = RuntimeState::Playing;
-        s.program = Some(Program::of_script(&program));
-        s.motion = None;
-        s.outputs.insert("output_int_register_0".into(), ur_rtde::Value::Int32(1));
-        s.outputs.insert(crate::program::pr3::OUT_STATE.into(), ur_rtde::Value::Int32(crate::program::pr3::STATE_IDLE));
-        s.pr3_watchdog.1 = s.timestamp;
-        s.script = Some(program);
-    } else {
+    if !s.remote_control {
+        s.log("script dropped: the robot is in local control (remote control is off)");
+        return;
+    }
+    s.script = Some(program.clone());
+    if !(program.trim_start().starts_with("def ") && program.trim_end().ends_with("end")) {
         // A bare statement runs as a one-line program and ends at once.
-        s.script = Some(program);
-        s.runtime_state = RuntimeState::Stopped;
+        s.stop_program("a one-line script ran");
+        return;
+    }
+    s.stop_program("replaced by a new program");
+    match Program::of_script(&program) {
+        Ok(p) => {
+            s.log(format!("program {} started", p.name()));
+            s.program = Some(p);
+            s.runtime_state = RuntimeState::Playing;
+            s.outputs.insert("output_int_register_0".into(), ur_rtde::Value::Int32(1));
+        }
+        Err(e) => s.log(format!("script rejected: line {}: {}", e.line, e.message)),
     }
 }

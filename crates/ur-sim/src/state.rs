@@ -40,13 +40,30 @@ pub struct ControllerState {
     pub remote_control: bool,
     /// The last URScript received on a script port.
     pub script: Option<String>,
-    /// What the running (or last) program is.
+    /// The running (or paused) program.
     pub program: Option<crate::program::Program>,
     /// The arm's motion in progress, if any.
-    pub motion: Option<crate::program::Motion>,
-    /// The control program's watchdog register: last value seen and when it changed.
-    pub pr3_watchdog: (i32, f64),
+    pub motion: Option<crate::motion::Motion>,
+    /// The number the next motion gets.
+    pub next_motion: u64,
+    /// Joint speeds of the last cycle, rad/s.
+    pub actual_qd: [f64; 6],
+    /// The active TCP in the flange frame, p[x, y, z, rx, ry, rz].
+    pub tcp_offset: [f64; 6],
+    /// Payload mass (kg) and centre of gravity (m, flange frame).
+    pub payload: (f64, [f64; 3]),
+    /// The speed slider (0-1): every motion runs at this fraction of its speed.
+    pub speed_slider: f64,
+    /// Freedrive (teach) mode: the arm follows a hand, not the program.
+    pub freedrive: bool,
+    /// The last stop a program commanded (stopl or stopj, its deceleration).
+    pub last_stop: Option<(crate::motion::Space, f64)>,
+    /// The controller's log: program errors, dropped scripts, `textmsg` (newest last).
+    pub log: Vec<String>,
 }
+
+/// How many log lines the controller keeps.
+const LOG_LINES: usize = 200;
 
 impl Default for ControllerState {
     fn default() -> Self {
@@ -74,20 +91,92 @@ impl Default for ControllerState {
             script: None,
             program: None,
             motion: None,
-            pr3_watchdog: (0, 0.0),
+            next_motion: 1,
+            actual_qd: [0.0; 6],
+            tcp_offset: [0.0; 6],
+            payload: (0.0, [0.0; 3]),
+            speed_slider: 1.0,
+            freedrive: false,
+            last_stop: None,
+            log: Vec::new(),
         }
     }
 }
 
 impl ControllerState {
+    /// Writes a line to the controller's log (and to tracing).
+    pub fn log(&mut self, line: impl Into<String>) {
+        let line = line.into();
+        tracing::info!(target: "ur_sim::controller", "{line}");
+        self.log.push(line);
+        if self.log.len() > LOG_LINES {
+            self.log.remove(0);
+        }
+    }
+
+    /// The active TCP as a transform of the flange frame.
+    pub fn tcp(&self) -> nalgebra::Isometry3<f64> {
+        ur_kinematics::TcpPose(self.tcp_offset).to_isometry()
+    }
+
+    /// The flange pose in the base frame (where a camera on the flange is).
+    pub fn flange_pose(&self) -> nalgebra::Isometry3<f64> {
+        ur_kinematics::UR5E.forward(&self.actual_q)
+    }
+
+    /// Puts the arm at joints `q` (the TCP pose follows).
+    pub fn set_joints(&mut self, q: [f64; 6]) {
+        self.actual_q = q;
+        self.actual_tcp_pose = ur_kinematics::TcpPose::from_isometry(&(self.flange_pose() * self.tcp())).0;
+    }
+
+    /// The arm stands: speeds zero.
+    fn halt_arm(&mut self) {
+        self.actual_tcp_speed = [0.0; 6];
+        self.actual_qd = [0.0; 6];
+    }
+
+    /// The program pauses where it is (its threads and waits frozen, the arm stops
+    /// and the motion is kept, to continue on `resume`).
+    pub fn pause(&mut self) {
+        if self.runtime_state == RuntimeState::Playing {
+            self.runtime_state = RuntimeState::Paused;
+        }
+        self.halt_arm();
+    }
+
+    /// Play on a paused program: it continues exactly where it was, including the
+    /// motion it was doing (planned again from standstill), as a controller does.
+    pub fn resume(&mut self) -> Result<(), &'static str> {
+        if self.runtime_state != RuntimeState::Paused {
+            return Err("the program is not paused");
+        }
+        if !self.safety_mode.allows_motion() || self.robot_mode != RobotMode::Running {
+            return Err("the arm may not move");
+        }
+        let tcp = self.tcp();
+        self.motion = self.motion.take().and_then(|m| m.resumed(self.actual_q, &tcp));
+        self.runtime_state = RuntimeState::Playing;
+        Ok(())
+    }
+
+    /// The program stops for good: its threads end, the arm stops.
+    pub fn stop_program(&mut self, why: &str) {
+        if self.program.is_some() {
+            self.log(format!("program stopped: {why}"));
+        }
+        self.runtime_state = RuntimeState::Stopped;
+        self.program = None;
+        self.motion = None;
+        self.halt_arm();
+    }
+
     /// Fault injection: an emergency stop (the arm stops and loses power, the
     /// program stops).
     pub fn emergency_stop(&mut self) {
         self.safety_mode = SafetyMode::SystemEmergencyStop;
         self.robot_mode = RobotMode::PowerOff;
-        self.runtime_state = RuntimeState::Stopped;
-        self.motion = None;
-        self.actual_tcp_speed = [0.0; 6];
+        self.stop_program("emergency stop");
     }
 
     /// Fault injection: closes every open RTDE connection (as a network cut would).
@@ -95,26 +184,56 @@ impl ControllerState {
         self.drop_generation += 1;
     }
 
-    /// Fault injection: a protective stop now (the arm stops, the program keeps
-    /// its state, unlocking is refused for 5 s).
+    /// Fault injection: a protective stop now. The arm stops, the program pauses
+    /// (a controller pauses it: unlock, then play, resumes it), unlocking is refused
+    /// for 5 s.
     pub fn protective_stop(&mut self) {
         self.safety_mode = SafetyMode::ProtectiveStop;
         self.protective_stop_at = Some(self.timestamp);
-        self.actual_tcp_speed = [0.0; 6];
+        self.pause();
+    }
+
+    /// Fault injection: a safeguard stop (a light curtain, a door): the arm stops
+    /// and the program pauses until the safeguard is reset and play is pressed.
+    pub fn safeguard_stop(&mut self) {
+        self.safety_mode = SafetyMode::SafeguardStop;
+        self.pause();
+    }
+
+    /// Resets what the operator can reset from outside: a safeguard stop and a
+    /// released emergency stop (the arm stays powered off); a protective stop needs
+    /// its unlock.
+    pub fn clear_faults(&mut self) {
+        if matches!(
+            self.safety_mode,
+            SafetyMode::SafeguardStop | SafetyMode::SystemEmergencyStop | SafetyMode::RobotEmergencyStop
+        ) {
+            self.safety_mode = SafetyMode::Normal;
+        }
+        self.stall_stream = false;
+        self.reply_delay = std::time::Duration::ZERO;
     }
 
     /// The current value of output field `name` of type `t`.
     pub fn output(&self, name: &str, t: FieldType) -> Value {
-        let status_bits = u32::from(self.robot_mode == RobotMode::Running)
-            | (u32::from(self.runtime_state == RuntimeState::Playing) << 1);
+        // Guide: bit 0 power on, 1 program running, 2 teach (freedrive) button.
+        let powered = matches!(self.robot_mode, RobotMode::PowerOn | RobotMode::Idle | RobotMode::Backdrive | RobotMode::Running);
+        let status_bits = u32::from(powered)
+            | (u32::from(self.runtime_state == RuntimeState::Playing) << 1)
+            | (u32::from(self.freedrive) << 2);
         let safety_bits = match self.safety_mode {
             SafetyMode::Normal => 1,
             SafetyMode::Reduced => 1 << 1,
             SafetyMode::ProtectiveStop => 1 << 2 | 1 << 10,
+            SafetyMode::Recovery => 1 << 3,
+            SafetyMode::SafeguardStop | SafetyMode::AutomaticModeSafeguardStop => 1 << 4 | 1 << 10,
             SafetyMode::SystemEmergencyStop => 1 << 5 | 1 << 7 | 1 << 10,
             SafetyMode::RobotEmergencyStop => 1 << 6 | 1 << 7 | 1 << 10,
+            SafetyMode::Violation => 1 << 8 | 1 << 10,
+            SafetyMode::Fault => 1 << 9 | 1 << 10,
             _ => 1 << 10,
         };
+        let scaling = if self.runtime_state == RuntimeState::Playing { self.speed_slider } else { 0.0 };
         match name {
             "timestamp" => Value::Double(self.timestamp),
             "actual_q" | "target_q" => Value::Vector6d(self.actual_q),
@@ -125,7 +244,12 @@ impl ControllerState {
             "runtime_state" => Value::Uint32(self.runtime_state.number() as u32),
             "robot_status_bits" => Value::Uint32(status_bits),
             "safety_status_bits" => Value::Uint32(safety_bits),
-            "speed_scaling" | "target_speed_fraction" => Value::Double(1.0),
+            "actual_qd" | "target_qd" => Value::Vector6d(self.actual_qd),
+            "tcp_offset" => Value::Vector6d(self.tcp_offset),
+            "payload" => Value::Double(self.payload.0),
+            "payload_cog" => Value::Vector3d(self.payload.1),
+            "speed_scaling" => Value::Double(scaling),
+            "target_speed_fraction" => Value::Double(self.speed_slider),
             _ => self.outputs.get(name).or_else(|| self.inputs.get(name)).copied().unwrap_or_else(|| zero(t)),
         }
     }

@@ -183,9 +183,15 @@ async fn a_protective_stop_mid_move_makes_ur_rtde_move_l_return_false() {
     let target = [start[0], start[1], start[2] - 0.1, start[3], start[4], start[5]];
     let script = format!(
         r#"
-import rtde_control
+import time, rtde_control, rtde_receive
 c = rtde_control.RTDEControlInterface("{host}")
 print("moveL", int(c.moveL({target:?}, 0.1, 1.2)))
+r = rtde_receive.RTDEReceiveInterface("{host}", 500.0, ["runtime_state", "safety_status_bits", "actual_TCP_pose"])
+time.sleep(0.1)
+print("runtime", r.getRuntimeState(), r.isProtectiveStopped())
+z0 = r.getActualTCPPose()[2]; time.sleep(0.3); z1 = r.getActualTCPPose()[2]
+print("still", abs(z1 - z0))
+r.disconnect()
 c.disconnect()
 "#
     );
@@ -205,6 +211,11 @@ c.disconnect()
     }
     let out = python.await.unwrap();
     assert!(out.lines().any(|l| l.trim() == "moveL 0"), "moveL did not return false:\n{out}");
+    // A controller pauses the program on a protective stop (runtime state 4,
+    // PAUSED), and the arm stands.
+    assert!(out.lines().any(|l| l.trim() == "runtime 4 True"), "not PAUSED through ur-rtde's receive interface:\n{out}");
+    let still = out.lines().find_map(|l| l.strip_prefix("still ")).unwrap_or_else(|| panic!("{out}"));
+    assert_eq!(still.trim().parse::<f64>().unwrap(), 0.0, "{out}");
     let z = sim.state.lock().unwrap().actual_tcp_pose[2];
     assert!((z - target[2]).abs() > 0.05, "the arm went on after the stop (z {z})");
 }
