@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 const FILES: &[&str] = &[
     "pr3/v1/common.proto", "pr3/v1/camera.proto", "pr3/v1/pose.proto", "pr3/v1/registry.proto",
-    "pr3/v1/training.proto",
+    "pr3/v1/training.proto", "pr3/v1/simulator.proto",
 ];
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

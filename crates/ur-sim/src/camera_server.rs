@@ -1,4 +1,6 @@
-//! The simulated camera over gRPC (`pr3.v1.CameraService`, proto/pr3/v1/camera.proto):
+//! The simulator's gRPC server: the simulated camera (`pr3.v1.CameraService`,
+//! proto/pr3/v1/camera.proto) beside the simulator's controls (module
+//! [`crate::simulator_service`]). The camera:
 //! each capture renders the scene from the TCP pose the controller has at that
 //! instant. Server reflection is on, so `grpcurl` needs no .proto files.
 
@@ -23,26 +25,40 @@ pub type SharedScene = Arc<Mutex<Scene>>;
 /// JPEG quality when a request leaves it at 0: the data sets' own.
 pub const DEFAULT_JPEG_QUALITY: u8 = 92;
 
-/// Serves the camera of `scene` on `address`, seeing from the TCP pose in `state`,
-/// with the cell's standard gRPC server (health, reflection, limits: `pr3_grpc`);
-/// it stops when the returned server is dropped.
-pub async fn start(address: &str, scene: SharedScene, state: SharedState) -> std::io::Result<TcpServer> {
+/// Serves the simulator's gRPC services on `address` with the cell's standard gRPC
+/// server (health, reflection, limits: `pr3_grpc`): `pr3.v1.SimulatorService`
+/// always, `pr3.v1.CameraService` when there is a scene, the camera seeing from the
+/// TCP pose in `state`. It stops when the returned server is dropped.
+pub async fn start(address: &str, scene: Option<SharedScene>, state: SharedState) -> std::io::Result<TcpServer> {
     let listener = TcpListener::bind(address).await?;
     let addr = listener.local_addr()?;
-    let camera = CameraServiceServer::new(SimulatedCamera { scene, state, frames: AtomicU64::new(0) })
-        .max_encoding_message_size(pr3_grpc::MAX_MESSAGE_BYTES);
-    let server = pr3_grpc::GrpcServer::new(&[<CameraServiceServer<SimulatedCamera> as NamedService>::NAME]).await;
-    // A simulated camera is ready as soon as it listens.
+    let simulator = crate::simulator_service::server(scene.clone(), Arc::clone(&state));
+    let camera = scene.map(|scene| {
+        CameraServiceServer::new(SimulatedCamera { scene, state, frames: AtomicU64::new(0) })
+            .max_encoding_message_size(pr3_grpc::MAX_MESSAGE_BYTES)
+    });
+    let mut names = vec![crate::simulator_service::NAME];
+    if camera.is_some() {
+        names.push(<CameraServiceServer<SimulatedCamera> as NamedService>::NAME);
+    }
+    let server = pr3_grpc::GrpcServer::new(&names).await;
+    // A simulator is ready as soon as it listens.
     server.readiness().ready().await;
     let task = tokio::spawn(async move {
         let serving = server.serve(
-            |routes| routes.add_service(camera),
+            |routes| {
+                let routes = routes.add_service(simulator);
+                match camera {
+                    Some(camera) => routes.add_service(camera),
+                    None => routes,
+                }
+            },
             listener,
             pr3_grpc::ServerLimits::default(),
             std::future::pending(),
         );
         if let Err(e) = serving.await {
-            tracing::error!(%addr, error = %e, "the simulated camera's gRPC server stopped");
+            tracing::error!(%addr, error = %e, "the simulator's gRPC server stopped");
         }
     });
     Ok(TcpServer::from_task(addr, task))

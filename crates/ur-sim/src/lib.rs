@@ -14,6 +14,7 @@ pub mod scene;
 pub mod script_server;
 pub mod server;
 pub mod simulator;
+pub mod simulator_service;
 pub mod state;
 pub mod urscript;
 

@@ -17,20 +17,21 @@ pub struct Ports {
     pub dashboard: u16,
     /// Script ports: primary, secondary, real-time.
     pub script: Vec<u16>,
-    /// The camera's gRPC port (only served with a scene). No controller has one;
-    /// 50051 is gRPC's customary port.
-    pub camera: u16,
+    /// The simulator's gRPC port: `pr3.v1.SimulatorService`, and with a scene the
+    /// camera's `pr3.v1.CameraService`. No controller has one; 50051 is gRPC's
+    /// customary port.
+    pub grpc: u16,
 }
 
 impl Ports {
     /// The controller's standard ports on `host`.
     pub fn standard(host: &str) -> Self {
-        Self { host: host.into(), rtde: 30004, dashboard: 29999, script: vec![30001, 30002, 30003], camera: 50051 }
+        Self { host: host.into(), rtde: 30004, dashboard: 29999, script: vec![30001, 30002, 30003], grpc: 50051 }
     }
 
     /// Ephemeral ports on 127.0.0.1, for tests.
     pub fn ephemeral() -> Self {
-        Self { host: "127.0.0.1".into(), rtde: 0, dashboard: 0, script: vec![0], camera: 0 }
+        Self { host: "127.0.0.1".into(), rtde: 0, dashboard: 0, script: vec![0], grpc: 0 }
     }
 }
 
@@ -45,7 +46,8 @@ pub struct Simulator {
     pub script: Vec<TcpServer>,
     /// The scene the camera sees (tests move its object), when started with one.
     pub scene: Option<SharedScene>,
-    pub camera: Option<TcpServer>,
+    /// The gRPC server (simulator controls, and the camera with a scene).
+    pub grpc: TcpServer,
     clock: JoinHandle<()>,
 }
 
@@ -62,7 +64,7 @@ impl Simulator {
     }
 
     /// The controller and a camera on its flange that sees `scene`, served on
-    /// `ports.camera`.
+    /// `ports.grpc`.
     pub async fn start_with_scene(ports: &Ports, scene: Scene) -> std::io::Result<Self> {
         Self::start_with(ports, Some(scene)).await
     }
@@ -88,20 +90,12 @@ impl Simulator {
                 let (address, context) = at("script", port);
                 script.push(script_server::start(&address, Arc::clone(&state)).await.map_err(context)?);
             }
-            let camera = match &scene {
-                Some(scene) => {
-                    let (address, context) = at("camera", ports.camera);
-                    let server = camera_server::start(&address, Arc::clone(scene), Arc::clone(&state));
-                    Some(server.await.map_err(context)?)
-                }
-                None => None,
-            };
-            Ok::<_, std::io::Error>((rtde, dashboard, script, camera))
+            let (address, context) = at("gRPC", ports.grpc);
+            let grpc = camera_server::start(&address, scene.clone(), Arc::clone(&state)).await.map_err(context)?;
+            Ok::<_, std::io::Error>((rtde, dashboard, script, grpc))
         };
         match servers.await {
-            Ok((rtde, dashboard, script, camera)) => {
-                Ok(Self { state, started, rtde, dashboard, script, scene, camera, clock })
-            }
+            Ok((rtde, dashboard, script, grpc)) => Ok(Self { state, started, rtde, dashboard, script, scene, grpc, clock }),
             Err(e) => {
                 clock.abort();
                 Err(e)
@@ -117,9 +111,14 @@ impl Simulator {
         self.dashboard.local_addr()
     }
 
-    /// The camera server's address, when there is a scene.
+    /// The camera's gRPC address, when there is a scene.
     pub fn camera_addr(&self) -> Option<SocketAddr> {
-        self.camera.as_ref().map(TcpServer::local_addr)
+        self.scene.as_ref().map(|_| self.grpc.local_addr())
+    }
+
+    /// The gRPC address (`pr3.v1.SimulatorService`, and the camera with a scene).
+    pub fn grpc_addr(&self) -> SocketAddr {
+        self.grpc.local_addr()
     }
 
     /// The first script port's address (the primary interface on standard ports).

@@ -168,6 +168,7 @@ impl ControllerState {
         self.runtime_state = RuntimeState::Stopped;
         self.program = None;
         self.motion = None;
+        self.freedrive = false;
         self.halt_arm();
     }
 

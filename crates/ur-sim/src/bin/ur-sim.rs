@@ -28,9 +28,10 @@ struct Args {
     /// camera sees; without it there is no camera.
     #[arg(long)]
     scene: Option<PathBuf>,
-    /// The camera's gRPC port (pr3.v1.CameraService).
-    #[arg(long, default_value_t = 50051)]
-    camera_port: u16,
+    /// The gRPC port: pr3.v1.SimulatorService (object pose, ground truth, faults),
+    /// and pr3.v1.CameraService with --scene.
+    #[arg(long, alias = "camera-port", default_value_t = 50051)]
+    grpc_port: u16,
     /// Capture-to-capture light and noise variation: 0 = none, 1 = mild.
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     light_variation: f64,
@@ -79,7 +80,7 @@ async fn run(args: Args) -> Result<(), String> {
         rtde: args.rtde_port,
         dashboard: args.dashboard_port,
         script: args.script_ports.clone(),
-        camera: args.camera_port,
+        grpc: args.grpc_port,
     };
     let sim = match &args.scene {
         Some(folder) => {
@@ -100,13 +101,13 @@ async fn run(args: Args) -> Result<(), String> {
         (Some(addr), Some(scene)) => {
             let o = scene.lock().expect("scene lock").object;
             format!(
-                "camera (gRPC pr3.v1.CameraService) on {addr}, object at x {:.4} m, y {:.4} m, {:.2}°",
+                "gRPC (pr3.v1.SimulatorService, pr3.v1.CameraService) on {addr}, object at x {:.4} m, y {:.4} m, {:.2}°",
                 o.x,
                 o.y,
                 o.alpha.to_degrees()
             )
         }
-        _ => "no camera (--scene DATASET adds one)".into(),
+        _ => format!("gRPC (pr3.v1.SimulatorService) on {}, no camera (--scene DATASET adds one)", sim.grpc_addr()),
     };
     eprintln!(
         "ur-sim: RTDE on {}, dashboard on {}, script ports {}, {camera}; Ctrl-C stops",
