@@ -173,7 +173,9 @@ async fn a_slow_speed_slider_stretches_the_timeout_instead_of_failing_the_move()
     let (sim, mut client) = ready().await;
     let start = client.tcp_pose();
     // 0.1 m at 0.25 m/s, 1.2 m/s²: 0.61 s at full speed, 1.2 s at half.
-    sim.state.lock().unwrap().speed_slider = 0.5;
+    ur_link::set_speed_slider(&sim.rtde_addr().to_string(), 0.5, T).await.unwrap();
+    assert_eq!(sim.state.lock().unwrap().speed_slider, 0.5);
+    assert!(matches!(ur_link::set_speed_slider("127.0.0.1:1", 1.5, T).await, Err(ur_link::SliderError::OutOfRange(_))));
     let t0 = Instant::now();
     client.move_l(offset(start, 0.0, 0.1, 0.0), 0.25, 1.2, Tolerance::default(), Duration::from_secs(1)).await.unwrap();
     assert!(t0.elapsed() > Duration::from_secs(1), "the slider slowed it: {:?}", t0.elapsed());

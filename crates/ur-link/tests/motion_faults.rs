@@ -101,14 +101,12 @@ async fn a_stalled_stream_refuses_a_move_and_withdraws_a_running_one() {
     assert!(stale(&err), "{err}");
     assert!(sim.state.lock().unwrap().motion.is_none(), "nothing was commanded");
     assert_ne!(sim.state.lock().unwrap().inputs.get(reg::IN_COMMAND), Some(&Value::Int32(reg::CMD_MOVEL)));
-    // The session is over: every later call says so, nothing is sent.
+    // The session is over; the next command opens a new one and runs alone.
     sim.state.lock().unwrap().stall_stream = false;
-    let err = client.move_l(offset(start, 0.05, 0.0, 0.0), 0.1, 1.2, tol(), T).await.unwrap_err();
-    assert!(matches!(err, MotionError::Rtde(_)), "{err}");
-    drop(client);
+    client.move_l(offset(start, 0.05, 0.0, 0.0), 0.1, 1.2, tol(), T).await.unwrap();
+    assert_eq!(client.reconnects(), 1);
     // Mid-move the stream stalls: the client is blind, so the move is withdrawn and
     // the program brakes the arm (before its watchdog would).
-    let mut client = MotionClient::connect(&sim.rtde_addr().to_string(), T).await.unwrap();
     let target = offset(start, 0.15, 0.0, 0.0);
     let staller = during_move(&sim, 0.01, |s| s.stall_stream = true);
     let err = client.move_l(target, 0.1, 1.2, tol(), T).await.unwrap_err();
@@ -284,4 +282,47 @@ async fn the_watchdog_time_is_the_programs_setting() {
     let client = MotionClient::connect(&rtde, T).await.unwrap();
     tokio::time::sleep(Duration::from_millis(20)).await;
     assert_eq!(client.program_watchdog_s(), 0.5);
+}
+
+/// A dropped connection: the move fails, the next command reconnects, and nothing
+/// of the old move runs again.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn after_a_dropped_connection_the_client_reconnects_without_resuming_the_move() {
+    let (sim, mut client) = ready().await;
+    let start = client.tcp_pose();
+    let old_target = offset(start, 0.0, 0.0, -0.15);
+    let cutter = during_move(&sim, 0.01, |s| s.drop_connections());
+    let err = client.move_l(old_target, 0.1, 1.2, tol(), T).await.unwrap_err();
+    cutter.await.unwrap();
+    assert!(matches!(err, MotionError::Rtde(_)), "{err}");
+    wait_for(&sim, "the program stopped the abandoned move", |s| s.motion.is_none()).await;
+    let held = arm(&sim);
+    let sideways = offset(held, 0.03, 0.0, 0.0);
+    client.move_l(sideways, 0.2, 1.2, tol(), T).await.unwrap();
+    assert_eq!(client.reconnects(), 1);
+    assert!((arm(&sim).0[2] - held.0[2]).abs() < 1e-6, "the old move's z came back");
+}
+
+/// What the orchestrator needs besides moves: freedrive, TCP, payload.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn freedrive_tcp_and_payload_through_the_program() {
+    let (sim, mut client) = ready().await;
+    client.set_freedrive(true).await.unwrap();
+    tokio::time::sleep(Duration::from_millis(20)).await;
+    assert!(client.freedrive() && sim.state.lock().unwrap().freedrive);
+    let err = client.move_l(offset(client.tcp_pose(), 0.01, 0.0, 0.0), 0.1, 1.2, tol(), T).await.unwrap_err();
+    assert!(matches!(err, MotionError::Freedrive), "{err}");
+    client.set_freedrive(false).await.unwrap();
+    client.set_tcp(TcpPose([0.0, -0.06, 0.05, 0.0, 0.0, 0.0])).await.unwrap();
+    client.set_payload(0.8, [0.0, -0.03, 0.04]).await.unwrap();
+    tokio::time::sleep(Duration::from_millis(20)).await;
+    {
+        let s = sim.state.lock().unwrap();
+        assert_eq!(s.tcp_offset, [0.0, -0.06, 0.05, 0.0, 0.0, 0.0]);
+        assert_eq!(s.payload, (0.8, [0.0, -0.03, 0.04]));
+    }
+    assert_eq!(client.tcp_offset().0, [0.0, -0.06, 0.05, 0.0, 0.0, 0.0]);
+    let err = client.set_payload(7.0, [0.0; 3]).await.unwrap_err();
+    assert!(matches!(err, MotionError::BadArgument { what: "payload", .. }), "{err}");
+    client.move_l(offset(client.tcp_pose(), 0.02, 0.0, 0.0), 0.1, 1.2, tol(), T).await.unwrap();
 }

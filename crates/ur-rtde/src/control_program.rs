@@ -50,6 +50,15 @@ pub const CMD_STOPJ: i32 = 4;
 /// current joints and `is_within_safety_limits`; answered in [`OUT_CHECK`].
 pub const CMD_CHECK_POSE: i32 = 5;
 
+/// Freedrive (teach mode) on: the arm gives way to a hand; moves are refused.
+pub const CMD_FREEDRIVE: i32 = 6;
+/// Freedrive off.
+pub const CMD_END_FREEDRIVE: i32 = 7;
+/// set_tcp: the active TCP (flange frame) from the target registers.
+pub const CMD_SET_TCP: i32 = 8;
+/// set_payload: mass (kg) in input double 24, centre of gravity (m) in 25-27.
+pub const CMD_SET_PAYLOAD: i32 = 9;
+
 pub const STATE_IDLE: i32 = 0;
 pub const STATE_MOVING: i32 = 1;
 pub const STATE_DONE: i32 = 2;
@@ -60,6 +69,8 @@ pub const STATE_WATCHDOG: i32 = 3;
 /// program stopped the arm.
 pub const STATE_ABORTED: i32 = 4;
 pub const STATE_UNKNOWN_COMMAND: i32 = 5;
+/// A move was refused because freedrive is on.
+pub const STATE_REFUSED_FREEDRIVE: i32 = 6;
 
 /// What [`OUT_PROGRAM`] holds: "PR3" and the register protocol's version (3).
 pub const PROGRAM_ID: i32 = 0x5052_3303;

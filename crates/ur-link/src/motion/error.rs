@@ -58,6 +58,10 @@ pub enum MotionError {
     Stopped,
     #[error("the control program abandoned the move (the command was withdrawn)")]
     Aborted,
+    #[error("freedrive is on: the arm follows a hand, not a trajectory (end freedrive first)")]
+    Freedrive,
+    #[error("{what} {value:?}: {why}")]
+    BadArgument { what: &'static str, value: Vec<f64>, why: &'static str },
     #[error("the control program does not know command {0}")]
     UnknownCommand(i32),
     #[error("move finished {position_m:.6} m / {angle_deg:.4}° from its target (tolerance {tolerance:?})")]

@@ -139,6 +139,7 @@ pub struct MotionClient {
     /// Why the stream ended, once it has.
     ended: Option<String>,
     last_joint: Arc<std::sync::atomic::AtomicBool>,
+    reconnects: u64,
 }
 
 impl Drop for MotionClient {
@@ -165,6 +166,7 @@ fn outputs() -> Vec<String> {
         "safety_mode",
         "safety_status_bits",
         "runtime_state",
+        "robot_status_bits",
         "speed_scaling",
     ]
     .iter()
@@ -254,6 +256,25 @@ impl MotionClient {
     /// Opens an RTDE session as `config` says; inputs IN_USE are retried for
     /// `config.in_use_retry`.
     pub async fn connect_with(config: MotionConfig) -> Result<Self, MotionError> {
+        let (session, first) = Self::open(&config).await?;
+        // Continue the program's sequence numbers rather than repeat one.
+        let sequence = int(&first, reg::OUT_SEQUENCE) as i32;
+        let (commands, _) = watch::channel(Command::none(sequence));
+        let shared = Arc::new(Shared { commands: Arc::new(commands), sequence: std::sync::atomic::AtomicI32::new(sequence) });
+        let (state, reader, writer) = Self::start_tasks(&config, &shared, session, first);
+        Ok(Self {
+            config,
+            shared,
+            state,
+            reader: Some(reader),
+            writer,
+            ended: None,
+            last_joint: Arc::new(std::sync::atomic::AtomicBool::new(false)),
+            reconnects: 0,
+        })
+    }
+
+    async fn open(config: &MotionConfig) -> Result<(RtdeSession, StateSample), MotionError> {
         let inputs = [reg::IN_COMMAND, reg::IN_SEQUENCE, reg::IN_WATCHDOG]
             .iter()
             .map(|s| s.to_string())
@@ -277,25 +298,58 @@ impl MotionClient {
             }
         };
         let first = session.next().await?;
-        // Continue the program's sequence numbers rather than repeat one.
-        let sequence = int(&first, reg::OUT_SEQUENCE) as i32;
+        Ok((session, first))
+    }
+
+    fn start_tasks(
+        config: &MotionConfig,
+        shared: &Arc<Shared>,
+        session: RtdeSession,
+        first: StateSample,
+    ) -> (watch::Receiver<Arc<Received>>, JoinHandle<RtdeError>, JoinHandle<RtdeError>) {
         let (reader, writer) = session.into_split();
         let (tx, state) = watch::channel(Arc::new(Received { sample: first, at: Instant::now() }));
         let reader = link::spawn_reader(reader, tx);
-        let (commands, _) = watch::channel(Command::none(sequence));
-        let commands = Arc::new(commands);
-        let writer =
-            link::spawn_writer(writer, Arc::clone(&commands), state.clone(), config.kick_period, config.stale_after);
-        let shared = Arc::new(Shared { commands, sequence: std::sync::atomic::AtomicI32::new(sequence) });
-        Ok(Self {
-            config,
-            shared,
-            state,
-            reader: Some(reader),
+        let writer = link::spawn_writer(
             writer,
-            ended: None,
-            last_joint: Arc::new(std::sync::atomic::AtomicBool::new(false)),
-        })
+            Arc::clone(&shared.commands),
+            state.clone(),
+            config.kick_period,
+            config.stale_after,
+        );
+        (state, reader, writer)
+    }
+
+    /// Opens a new session after the last one ended (a dropped connection, a stale
+    /// stream). Nothing resumes: the new session starts with no command, and the
+    /// program ended whatever move it held when the old one went quiet. The next
+    /// command reconnects by itself; this is for a caller that wants to now.
+    pub async fn reconnect(&mut self) -> Result<(), MotionError> {
+        if let Some(reader) = self.reader.take() {
+            reader.abort();
+        }
+        self.writer.abort();
+        let (session, first) = Self::open(&self.config).await?;
+        let program_sequence = int(&first, reg::OUT_SEQUENCE) as i32;
+        let sequence = self.shared.current_sequence().max(program_sequence);
+        self.shared.sequence.store(sequence, std::sync::atomic::Ordering::SeqCst);
+        self.shared.commands.send_replace(Command::none(sequence));
+        let (state, reader, writer) = Self::start_tasks(&self.config, &self.shared, session, first);
+        self.state = state;
+        self.reader = Some(reader);
+        self.writer = writer;
+        self.ended = None;
+        self.reconnects += 1;
+        Ok(())
+    }
+
+    /// Sessions opened after the first ([`MotionClient::reconnect`]).
+    pub fn reconnects(&self) -> u64 {
+        self.reconnects
+    }
+
+    fn link_down(&self) -> bool {
+        self.writer.is_finished() || self.reader.as_ref().is_none_or(|r| r.is_finished())
     }
 
     /// A handle that stops this client's moves from another task.
@@ -376,12 +430,10 @@ impl MotionClient {
 
     /// A package that arrived after this call, from a live link: what a command
     /// may be decided on.
+    /// A session that ended is reopened first ([`MotionClient::reconnect`]).
     async fn fresh(&mut self) -> Result<Arc<Received>, MotionError> {
-        if self.writer.is_finished() {
-            return Err(MotionError::Rtde(RtdeError::Protocol {
-                address: self.config.address.clone(),
-                what: "the write task ended (the connection is gone); connect again".into(),
-            }));
+        if self.link_down() {
+            self.reconnect().await?;
         }
         self.state.borrow_and_update();
         self.next().await
@@ -495,6 +547,42 @@ impl MotionClient {
         Ok(PoseCheck { joints: (check & 1 != 0).then_some(joints), within_safety_limits: check & 2 != 0 })
     }
 
+    /// Freedrive (teach mode) on or off: with it on the arm gives way to a hand
+    /// (a person guides it to a viewpoint) and moves are refused.
+    pub async fn set_freedrive(&mut self, on: bool) -> Result<(), MotionError> {
+        let command = if on { reg::CMD_FREEDRIVE } else { reg::CMD_END_FREEDRIVE };
+        let timeout = self.config.timeout;
+        self.run(command, Space::Tool, [0.0; 6], 0.0, 0.0, timeout).await
+    }
+
+    /// Whether the controller reports freedrive (robot_status_bits bit 2).
+    pub fn freedrive(&self) -> bool {
+        int(&self.latest().sample, "robot_status_bits") & (1 << 2) != 0
+    }
+
+    /// Sets the active TCP (the camera's optical centre, say) in the flange frame;
+    /// `actual_TCP_pose` and move_l targets refer to it from then on.
+    pub async fn set_tcp(&mut self, tcp: TcpPose) -> Result<(), MotionError> {
+        limits::finite(&tcp.0)?;
+        if tcp.0[..3].iter().map(|x| x * x).sum::<f64>().sqrt() > 1.0 {
+            return Err(MotionError::BadArgument { what: "TCP offset", value: tcp.0.to_vec(), why: "more than 1 m from the flange" });
+        }
+        let timeout = self.config.timeout;
+        self.run(reg::CMD_SET_TCP, Space::Tool, tcp.0, 0.0, 0.0, timeout).await
+    }
+
+    /// Sets the payload: mass (kg, the UR5e carries up to 5) and centre of gravity
+    /// (m, flange frame).
+    pub async fn set_payload(&mut self, mass_kg: f64, cog_m: [f64; 3]) -> Result<(), MotionError> {
+        if !(mass_kg.is_finite() && (0.0..=5.0).contains(&mass_kg)) || cog_m.iter().any(|x| !x.is_finite()) {
+            let value = [mass_kg].into_iter().chain(cog_m).collect();
+            return Err(MotionError::BadArgument { what: "payload", value, why: "mass 0-5 kg and a finite centre of gravity" });
+        }
+        let timeout = self.config.timeout;
+        let target = [mass_kg, cog_m[0], cog_m[1], cog_m[2], 0.0, 0.0];
+        self.run(reg::CMD_SET_PAYLOAD, Space::Tool, target, 0.0, 0.0, timeout).await
+    }
+
     /// Refuses to command unless the arm is powered and free and our program plays:
     /// its identity register shows [`reg::PROGRAM_ID`] and its heartbeat moved
     /// between the two packages (`before`, `now`), which no other program keeps up,
@@ -574,6 +662,7 @@ impl MotionClient {
                     }
                     reg::STATE_ABORTED => return Err(MotionError::Aborted),
                     reg::STATE_UNKNOWN_COMMAND => return Err(MotionError::UnknownCommand(command)),
+                    reg::STATE_REFUSED_FREEDRIVE => return Err(MotionError::Freedrive),
                     _ => {}
                 }
             }
