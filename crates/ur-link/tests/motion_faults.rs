@@ -112,8 +112,10 @@ async fn a_stalled_stream_refuses_a_move_and_withdraws_a_running_one() {
     let err = client.move_l(target, 0.1, 1.2, tol(), T).await.unwrap_err();
     staller.await.unwrap();
     assert!(stale(&err), "{err}");
-    wait_for(&sim, "the arm stopped", |s| s.motion.is_none()).await;
-    assert_eq!(sim.state.lock().unwrap().outputs.get(reg::OUT_STATE), Some(&Value::Int32(reg::STATE_ABORTED)));
+    wait_for(&sim, "the program stopped the arm, the move withdrawn (not its watchdog)", |s| {
+        s.motion.is_none() && s.outputs.get(reg::OUT_STATE) == Some(&Value::Int32(reg::STATE_ABORTED))
+    })
+    .await;
     assert!(arm(&sim).error_to(&target).0 > 0.05);
 }
 

@@ -406,10 +406,14 @@ impl MotionClient {
         match tokio::time::timeout(limit, self.state.changed()).await {
             Ok(Ok(())) => return Ok(Arc::clone(&self.state.borrow_and_update())),
             Err(_) => {
-                return Err(MotionError::StaleState {
-                    age_ms: self.state.borrow().at.elapsed().as_millis(),
-                    limit_ms: limit.as_millis(),
-                })
+                // A stale stream ends the session: the receive task goes (the write
+                // task then withdraws any move), and the next command reconnects.
+                if let Some(reader) = self.reader.take() {
+                    reader.abort();
+                }
+                let age_ms = self.state.borrow().at.elapsed().as_millis();
+                self.ended = Some(format!("no state for {age_ms} ms"));
+                return Err(MotionError::StaleState { age_ms, limit_ms: limit.as_millis() });
             }
             Ok(Err(_)) => {}
         }
