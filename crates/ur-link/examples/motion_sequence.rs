@@ -1,6 +1,7 @@
 //! An inspection-style motion sequence on the simulator: ten viewpoints around a
 //! start pose, each reached by move_l through the project's control program; prints
-//! each move's residual error and time.
+//! each move's residual error and time; then the CPU the simulator (interpreting the
+//! control program at 500 Hz) and the idle client take together over 10 s.
 //!
 //!   cargo run -p ur-link --example motion_sequence
 
@@ -54,4 +55,20 @@ async fn main() {
         tol.position_m,
         tol.angle_rad.to_degrees()
     );
+    let (cpu0, t0) = (cpu_seconds(), Instant::now());
+    tokio::time::sleep(Duration::from_secs(10)).await;
+    println!(
+        "idle with the program playing and the client kicking its watchdog: {:.1} % of one core over {:.1} s",
+        100.0 * (cpu_seconds() - cpu0) / t0.elapsed().as_secs_f64(),
+        t0.elapsed().as_secs_f64()
+    );
+    drop(client);
+}
+
+/// utime + stime of this process (clock ticks of 1/100 s on Linux).
+fn cpu_seconds() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    let fields: Vec<&str> = stat.rsplit(')').next().unwrap_or("").split_whitespace().collect();
+    let ticks = |i: usize| fields.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    (ticks(11) + ticks(12)) / 100.0
 }

@@ -28,7 +28,7 @@ async fn an_inspection_sequence_reaches_every_pose() {
     let mut q = client.joints();
     q[0] += 0.1;
     client.move_j(q, 1.0, 4.0, tol, T).await.unwrap();
-    assert!((sim.state.lock().unwrap().actual_q[0] - q[0]).abs() < 1e-9);
+    assert!((sim.state.lock().unwrap().actual_q[0] - q[0]).abs() < tol.joint_rad);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -123,7 +123,8 @@ async fn a_dropped_move_stops_the_arm_on_its_path_and_the_link_stays_usable() {
     assert!(s.motion.is_none(), "the arm still moves");
     assert_eq!(s.actual_tcp_speed, [0.0; 6]);
     assert_eq!(s.runtime_state, RuntimeState::Playing, "a stop keeps the program running");
-    assert_eq!(TcpPose(s.actual_tcp_pose), stopped);
+    // The servos trail the planner by micrometres as it comes to rest.
+    assert!(TcpPose(s.actual_tcp_pose).error_to(&stopped).0 < 1e-5);
     drop(s);
     let along = stopped.0[0] - start.0[0];
     let braking = stopped.0[0] - dropped_at.0[0];
@@ -180,4 +181,28 @@ async fn a_slow_speed_slider_stretches_the_timeout_instead_of_failing_the_move()
     client.move_l(offset(start, 0.0, 0.1, 0.0), 0.25, 1.2, Tolerance::default(), Duration::from_secs(1)).await.unwrap();
     assert!(t0.elapsed() > Duration::from_secs(1), "the slider slowed it: {:?}", t0.elapsed());
     assert!((client.speed_scaling() - 0.5).abs() < 1e-12);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_arm_trails_its_target_in_motion_and_settles_on_it() {
+    let (sim, mut client) = ready().await;
+    let target = offset(client.tcp_pose(), 0.15, 0.0, 0.0);
+    // At the 0.25 m/s cruise the servos' 2 ms lag builds to 0.5 mm (0.3 mm as the
+    // cruise begins).
+    let lag = {
+        let state = std::sync::Arc::clone(&sim.state);
+        tokio::spawn(async move {
+            loop {
+                tokio::time::sleep(Duration::from_millis(2)).await;
+                let s = state.lock().unwrap();
+                if s.actual_tcp_speed[0] > 0.249 {
+                    return TcpPose(s.actual_tcp_pose).error_to(&TcpPose(s.target_tcp_pose)).0;
+                }
+            }
+        })
+    };
+    client.move_l(target, 0.25, 1.2, Tolerance::default(), T).await.unwrap();
+    let lag = lag.await.unwrap();
+    assert!(lag > 0.2e-3 && lag < 0.7e-3, "lag {lag} m");
+    assert!(arm(&sim).error_to(&target).0 < Tolerance::default().position_m);
 }

@@ -28,8 +28,9 @@ async fn after_a_protective_stop_unlock_and_play_do_not_finish_the_abandoned_mov
     stopper.await.unwrap();
     assert!(matches!(err, MotionError::ProtectiveStop { .. }), "{err}");
     assert_eq!(sim.state.lock().unwrap().runtime_state, RuntimeState::Paused, "a controller pauses the program");
-    let held = arm(&sim);
+    // The servos settle onto where the planner stopped, then nothing may move.
     tokio::time::sleep(Duration::from_millis(50)).await;
+    let held = arm(&sim);
     unlock_and_play(&mut sim.state.lock().unwrap());
     // Half a second after play: the paused movel was ended the first cycle the
     // program ran, the arm did not head on for the old target.
@@ -49,6 +50,7 @@ async fn a_new_move_right_after_play_runs_alone() {
     let stopper = during_move(&sim, 0.02, |s| s.protective_stop());
     let _ = client.move_l(offset(start, 0.0, 0.0, -0.15), 0.1, 1.2, tol(), T).await.unwrap_err();
     stopper.await.unwrap();
+    tokio::time::sleep(Duration::from_millis(50)).await;
     let held = arm(&sim);
     unlock_and_play(&mut sim.state.lock().unwrap());
     // Sideways, not down: any trace of the old move would show in z.
@@ -78,7 +80,9 @@ async fn stop_while_paused_is_latched_until_the_program_runs() {
     let stopper = during_move(&sim, 0.02, |s| s.protective_stop());
     let _ = client.move_l(target, 0.1, 1.2, tol(), T).await.unwrap_err();
     stopper.await.unwrap();
-    let held = client.stop(2.0).await.unwrap();
+    client.stop(2.0).await.unwrap();
+    tokio::time::sleep(Duration::from_millis(50)).await;
+    let held = arm(&sim);
     unlock_and_play(&mut sim.state.lock().unwrap());
     tokio::time::sleep(Duration::from_millis(300)).await;
     assert!(arm(&sim).error_to(&held).0 < 1e-6);
@@ -225,9 +229,7 @@ async fn a_joint_move_with_a_tcp_set_compares_joints() {
     let (sim, mut client) = ready().await;
     {
         let mut s = sim.state.lock().unwrap();
-        s.tcp_offset = [0.0, 0.05, 0.12, 0.0, 0.0, 0.3];
-        let q = s.actual_q;
-        s.set_joints(q);
+        s.set_tcp_offset([0.0, 0.05, 0.12, 0.0, 0.0, 0.3]);
     }
     tokio::time::sleep(Duration::from_millis(20)).await;
     let mut q = client.joints();
@@ -298,6 +300,7 @@ async fn after_a_dropped_connection_the_client_reconnects_without_resuming_the_m
     cutter.await.unwrap();
     assert!(matches!(err, MotionError::Rtde(_)), "{err}");
     wait_for(&sim, "the program stopped the abandoned move", |s| s.motion.is_none()).await;
+    tokio::time::sleep(Duration::from_millis(50)).await;
     let held = arm(&sim);
     let sideways = offset(held, 0.03, 0.0, 0.0);
     client.move_l(sideways, 0.2, 1.2, tol(), T).await.unwrap();

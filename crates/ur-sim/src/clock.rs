@@ -23,6 +23,8 @@ pub fn start(state: SharedState) -> (JoinHandle<()>, watch::Receiver<u64>) {
                 let mut s = state.lock().expect("state lock");
                 s.timestamp = cycle as f64 * CYCLE.as_secs_f64();
                 crate::program::step(&mut s, CYCLE.as_secs_f64());
+                // The servos follow the planner whatever the program does.
+                s.track(CYCLE.as_secs_f64());
             }
             if tx.send(cycle).is_err() {
                 return;

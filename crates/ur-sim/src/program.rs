@@ -96,15 +96,15 @@ fn advance(s: &mut ControllerState, dt: f64) -> Progress {
         return Progress::Moving;
     }
     let tcp = s.tcp();
-    let before = s.actual_tcp_pose;
-    let q_before = s.actual_q;
-    let (step, q) = motion.advance(dt, s.speed_slider, s.actual_q, &tcp);
+    let before = s.target_tcp_pose;
+    let q_before = s.target_q;
+    let (step, q) = motion.advance(dt, s.speed_slider, s.target_q, &tcp);
     if let Step::Unreachable = step {
         return Progress::Failed;
     }
-    s.set_joints(q);
+    s.set_target(q);
     s.actual_qd = std::array::from_fn(|j| (q[j] - q_before[j]) / dt);
-    s.actual_tcp_speed = std::array::from_fn(|j| if j < 3 { (s.actual_tcp_pose[j] - before[j]) / dt } else { 0.0 });
+    s.actual_tcp_speed = std::array::from_fn(|j| if j < 3 { (s.target_tcp_pose[j] - before[j]) / dt } else { 0.0 });
     match step {
         Step::Done => {
             s.actual_tcp_speed = [0.0; 6];
@@ -193,7 +193,7 @@ impl Controller for Host<'_> {
         let tcp = s.tcp();
         let goal = match (kind, target) {
             (MoveKind::Linear, Target::Pose(p)) => {
-                if self.inverse_kin(p, self.0.actual_q).is_none() {
+                if self.inverse_kin(p, self.0.target_q).is_none() {
                     return Err(format!("no inverse kinematics solution for p{p:?}"));
                 }
                 p
@@ -201,13 +201,13 @@ impl Controller for Host<'_> {
             (MoveKind::Linear, Target::Joints(q)) => TcpPose::from_isometry(&(UR5E.forward(&q) * tcp)).0,
             (MoveKind::Joint, Target::Joints(q)) => q,
             (MoveKind::Joint, Target::Pose(p)) => {
-                self.inverse_kin(p, self.0.actual_q).ok_or_else(|| format!("no inverse kinematics solution for p{p:?}"))?
+                self.inverse_kin(p, self.0.target_q).ok_or_else(|| format!("no inverse kinematics solution for p{p:?}"))?
             }
         };
         let s = &mut *self.0;
         let id = s.next_motion;
         s.next_motion += 1;
-        s.motion = Some(Motion::new(id, space(kind), s.actual_q, &s.tcp(), goal, v, a));
+        s.motion = Some(Motion::new(id, space(kind), s.target_q, &s.tcp(), goal, v, a));
         Ok(id)
     }
 
@@ -265,9 +265,7 @@ impl Controller for Host<'_> {
     }
 
     fn set_tcp(&mut self, pose: [f64; 6]) {
-        self.0.tcp_offset = pose;
-        let q = self.0.actual_q;
-        self.0.set_joints(q);
+        self.0.set_tcp_offset(pose);
     }
 
     fn set_payload(&mut self, mass_kg: f64, cog: Option<[f64; 3]>) {
@@ -334,7 +332,7 @@ fn step_ur_rtde(s: &mut ControllerState, dt: f64) {
             let space = if command == MOVEL { Space::Tool } else { Space::Joint };
             let id = s.next_motion;
             s.next_motion += 1;
-            s.motion = Some(Motion::new(id, space, s.actual_q, &s.tcp(), target, args[6], args[7]));
+            s.motion = Some(Motion::new(id, space, s.target_q, &s.tcp(), target, args[6], args[7]));
         }
         // Commands the simulator does not model are acknowledged as done.
         _ => set_state_word(s, 2),

@@ -10,6 +10,14 @@ use ur_rtde::{FieldType, Value};
 pub struct ControllerState {
     pub timestamp: f64,
     pub actual_q: [f64; 6],
+    /// Where the motion planner has the joints (and the TCP) this cycle; the arm's
+    /// servos follow with a lag (`tracking_s`), so actual trails target in motion.
+    pub target_q: [f64; 6],
+    pub target_tcp_pose: [f64; 6],
+    /// The servos' time constant, seconds (0: actual is target).
+    pub tracking_s: f64,
+    /// Actual has not caught up with target yet.
+    settling: bool,
     pub actual_tcp_pose: [f64; 6],
     pub actual_tcp_speed: [f64; 6],
     pub robot_mode: RobotMode,
@@ -62,6 +70,10 @@ pub struct ControllerState {
     pub log: Vec<String>,
 }
 
+/// The simulated servos' time constant: at 0.25 m/s the TCP trails its target by
+/// about 0.5 mm, and a move that ends at rest settles to within 0.02 mm of it.
+pub const TRACKING_S: f64 = 0.002;
+
 /// How many log lines the controller keeps.
 const LOG_LINES: usize = 200;
 
@@ -72,6 +84,10 @@ impl Default for ControllerState {
         Self {
             timestamp: 0.0,
             actual_q: q,
+            target_q: q,
+            target_tcp_pose: ur_kinematics::TcpPose::from_isometry(&ur_kinematics::UR5E.forward(&q)).0,
+            tracking_s: TRACKING_S,
+            settling: false,
             actual_tcp_pose: ur_kinematics::TcpPose::from_isometry(&ur_kinematics::UR5E.forward(&q)).0,
             actual_tcp_speed: [0.0; 6],
             robot_mode: RobotMode::PowerOff,
@@ -124,9 +140,52 @@ impl ControllerState {
         ur_kinematics::UR5E.forward(&self.actual_q)
     }
 
-    /// Puts the arm at joints `q` (the TCP pose follows).
+    /// Puts the arm at joints `q`, target and actual (the TCP pose follows).
     pub fn set_joints(&mut self, q: [f64; 6]) {
         self.actual_q = q;
+        self.actual_tcp_pose = ur_kinematics::TcpPose::from_isometry(&(self.flange_pose() * self.tcp())).0;
+        self.target_q = q;
+        self.target_tcp_pose = self.actual_tcp_pose;
+        self.settling = false;
+    }
+
+    /// A new active TCP: both TCP poses refer to it from now on.
+    pub fn set_tcp_offset(&mut self, tcp: [f64; 6]) {
+        self.tcp_offset = tcp;
+        let tcp = self.tcp();
+        self.actual_tcp_pose = ur_kinematics::TcpPose::from_isometry(&(self.flange_pose() * tcp)).0;
+        self.target_tcp_pose =
+            ur_kinematics::TcpPose::from_isometry(&(ur_kinematics::UR5E.forward(&self.target_q) * tcp)).0;
+    }
+
+    /// The motion planner puts the joints' target at `q`; the arm follows it.
+    pub fn set_target(&mut self, q: [f64; 6]) {
+        self.target_q = q;
+        self.target_tcp_pose =
+            ur_kinematics::TcpPose::from_isometry(&(ur_kinematics::UR5E.forward(&q) * self.tcp())).0;
+        if self.tracking_s <= 0.0 {
+            self.actual_q = q;
+            self.actual_tcp_pose = self.target_tcp_pose;
+        } else {
+            self.settling = true;
+        }
+    }
+
+    /// The servos' step: actual joints move toward target by a first-order lag.
+    pub fn track(&mut self, dt: f64) {
+        if !self.settling {
+            return;
+        }
+        let k = 1.0 - (-dt / self.tracking_s).exp();
+        let mut left = 0.0f64;
+        for j in 0..6 {
+            self.actual_q[j] += k * (self.target_q[j] - self.actual_q[j]);
+            left = left.max((self.target_q[j] - self.actual_q[j]).abs());
+        }
+        if left < 1e-12 {
+            self.actual_q = self.target_q;
+            self.settling = false;
+        }
         self.actual_tcp_pose = ur_kinematics::TcpPose::from_isometry(&(self.flange_pose() * self.tcp())).0;
     }
 
@@ -155,7 +214,7 @@ impl ControllerState {
             return Err("the arm may not move");
         }
         let tcp = self.tcp();
-        self.motion = self.motion.take().and_then(|m| m.resumed(self.actual_q, &tcp));
+        self.motion = self.motion.take().and_then(|m| m.resumed(self.target_q, &tcp));
         self.runtime_state = RuntimeState::Playing;
         Ok(())
     }
@@ -237,8 +296,10 @@ impl ControllerState {
         let scaling = if self.runtime_state == RuntimeState::Playing { self.speed_slider } else { 0.0 };
         match name {
             "timestamp" => Value::Double(self.timestamp),
-            "actual_q" | "target_q" => Value::Vector6d(self.actual_q),
-            "actual_TCP_pose" | "target_TCP_pose" => Value::Vector6d(self.actual_tcp_pose),
+            "actual_q" => Value::Vector6d(self.actual_q),
+            "target_q" => Value::Vector6d(self.target_q),
+            "actual_TCP_pose" => Value::Vector6d(self.actual_tcp_pose),
+            "target_TCP_pose" => Value::Vector6d(self.target_tcp_pose),
             "actual_TCP_speed" => Value::Vector6d(self.actual_tcp_speed),
             "robot_mode" => Value::Int32(self.robot_mode.number() as i32),
             "safety_mode" | "safety_status" => Value::Int32(self.safety_mode.number() as i32),
