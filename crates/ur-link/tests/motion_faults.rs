@@ -17,15 +17,21 @@ fn tol() -> Tolerance {
     Tolerance::default()
 }
 
+/// A move to `target` that a protective stop hits 2 cm along; its error.
+async fn protective_stop_mid_move(sim: &ur_sim::Simulator, client: &mut MotionClient, target: TcpPose) -> MotionError {
+    let stopper = during_move(sim, 0.02, |s| s.protective_stop());
+    let err = client.move_l(target, 0.1, 1.2, tol(), T).await.unwrap_err();
+    stopper.await.unwrap();
+    err
+}
+
 /// Defect 1: a protective stop pauses the program with the move's thread inside
 /// movel; unlock and play must not let that move run on.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn after_a_protective_stop_unlock_and_play_do_not_finish_the_abandoned_move() {
     let (sim, mut client) = ready().await;
     let target = offset(client.tcp_pose(), 0.0, 0.0, -0.15);
-    let stopper = during_move(&sim, 0.02, |s| s.protective_stop());
-    let err = client.move_l(target, 0.1, 1.2, tol(), T).await.unwrap_err();
-    stopper.await.unwrap();
+    let err = protective_stop_mid_move(&sim, &mut client, target).await;
     assert!(matches!(err, MotionError::ProtectiveStop { .. }), "{err}");
     assert_eq!(sim.state.lock().unwrap().runtime_state, RuntimeState::Paused, "a controller pauses the program");
     // The servos settle onto where the planner stopped, then nothing may move.
@@ -47,9 +53,7 @@ async fn after_a_protective_stop_unlock_and_play_do_not_finish_the_abandoned_mov
 async fn a_new_move_right_after_play_runs_alone() {
     let (sim, mut client) = ready().await;
     let start = client.tcp_pose();
-    let stopper = during_move(&sim, 0.02, |s| s.protective_stop());
-    let _ = client.move_l(offset(start, 0.0, 0.0, -0.15), 0.1, 1.2, tol(), T).await.unwrap_err();
-    stopper.await.unwrap();
+    protective_stop_mid_move(&sim, &mut client, offset(start, 0.0, 0.0, -0.15)).await;
     tokio::time::sleep(Duration::from_millis(50)).await;
     let held = arm(&sim);
     unlock_and_play(&mut sim.state.lock().unwrap());
@@ -77,9 +81,7 @@ async fn a_new_move_right_after_play_runs_alone() {
 async fn stop_while_paused_is_latched_until_the_program_runs() {
     let (sim, mut client) = ready().await;
     let target = offset(client.tcp_pose(), 0.0, 0.0, -0.15);
-    let stopper = during_move(&sim, 0.02, |s| s.protective_stop());
-    let _ = client.move_l(target, 0.1, 1.2, tol(), T).await.unwrap_err();
-    stopper.await.unwrap();
+    protective_stop_mid_move(&sim, &mut client, target).await;
     client.stop(2.0).await.unwrap();
     tokio::time::sleep(Duration::from_millis(50)).await;
     let held = arm(&sim);

@@ -128,9 +128,21 @@ fn space(kind: MoveKind) -> Space {
 /// The simulated controller as the interpreter sees it.
 struct Host<'a>(&'a mut ControllerState);
 
-impl Host<'_> {
-    fn register<'v>(&'v self, map: &'v std::collections::HashMap<String, Value>, name: String) -> Option<&'v Value> {
-        map.get(&name)
+type Registers = std::collections::HashMap<String, Value>;
+
+/// An integer register's value (0 until written).
+fn int_at(registers: &Registers, name: &str) -> i32 {
+    match registers.get(name) {
+        Some(Value::Int32(v)) => *v,
+        _ => 0,
+    }
+}
+
+/// A double register's value (0 until written).
+fn double_at(registers: &Registers, name: &str) -> f64 {
+    match registers.get(name) {
+        Some(Value::Double(v)) => *v,
+        _ => 0.0,
     }
 }
 
@@ -144,35 +156,23 @@ fn positive(what: &str, x: f64) -> Result<f64, String> {
 
 impl Controller for Host<'_> {
     fn input_int(&self, a: usize) -> i64 {
-        match self.register(&self.0.inputs, format!("input_int_register_{a}")) {
-            Some(Value::Int32(v)) => i64::from(*v),
-            _ => 0,
-        }
+        i64::from(int_at(&self.0.inputs, &format!("input_int_register_{a}")))
     }
 
     fn input_float(&self, a: usize) -> f64 {
-        match self.register(&self.0.inputs, format!("input_double_register_{a}")) {
-            Some(Value::Double(v)) => *v,
-            _ => 0.0,
-        }
+        double_at(&self.0.inputs, &format!("input_double_register_{a}"))
     }
 
     fn input_bool(&self, a: usize) -> bool {
-        matches!(self.register(&self.0.inputs, format!("input_bit_register_{a}")), Some(Value::Bool(true)))
+        matches!(self.0.inputs.get(&format!("input_bit_register_{a}")), Some(Value::Bool(true)))
     }
 
     fn output_int(&self, a: usize) -> i64 {
-        match self.register(&self.0.outputs, format!("output_int_register_{a}")) {
-            Some(Value::Int32(v)) => i64::from(*v),
-            _ => 0,
-        }
+        i64::from(int_at(&self.0.outputs, &format!("output_int_register_{a}")))
     }
 
     fn output_float(&self, a: usize) -> f64 {
-        match self.register(&self.0.outputs, format!("output_double_register_{a}")) {
-            Some(Value::Double(v)) => *v,
-            _ => 0.0,
-        }
+        double_at(&self.0.outputs, &format!("output_double_register_{a}"))
     }
 
     fn set_output_int(&mut self, a: usize, v: i64) {
@@ -277,31 +277,12 @@ impl Controller for Host<'_> {
     }
 }
 
-fn int_input(s: &ControllerState, name: &str) -> i32 {
-    match s.inputs.get(name) {
-        Some(Value::Int32(v)) => *v,
-        _ => 0,
-    }
-}
-
 fn double_inputs(s: &ControllerState, first: usize, n: usize) -> Vec<f64> {
-    (first..first + n)
-        .map(|i| match s.inputs.get(&format!("input_double_register_{i}")) {
-            Some(Value::Double(v)) => *v,
-            _ => 0.0,
-        })
-        .collect()
+    (first..first + n).map(|i| double_at(&s.inputs, &format!("input_double_register_{i}"))).collect()
 }
 
 fn set_state_word(s: &mut ControllerState, word: i32) {
     s.outputs.insert("output_int_register_0".into(), Value::Int32(word));
-}
-
-fn int_output(s: &ControllerState, name: &str) -> i32 {
-    match s.outputs.get(name) {
-        Some(Value::Int32(v)) => *v,
-        _ => 0,
-    }
 }
 
 /// ur_rtde's control script: `input_int_register_0` = command, doubles 0..7 = target,
@@ -317,8 +298,8 @@ fn step_ur_rtde(s: &mut ControllerState, dt: f64) {
         }
         Progress::Idle => {}
     }
-    let command = int_input(s, "input_int_register_0");
-    let state_word = int_output(s, "output_int_register_0");
+    let command = int_at(&s.inputs, "input_int_register_0");
+    let state_word = int_at(&s.outputs, "output_int_register_0");
     match command {
         0 => set_state_word(s, 1),
         STOP_SCRIPT => {

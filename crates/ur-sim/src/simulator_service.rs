@@ -7,8 +7,9 @@ use crate::scene::ObjectPose;
 use crate::state::{ControllerState, SharedState};
 use pr3_proto::v1::simulator_service_server::{SimulatorService, SimulatorServiceServer};
 use pr3_proto::v1::{
-    ClearFaultsRequest, ControllerStatus, Fault, GetGroundTruthRequest, GroundTruth, HandGuideRequest, ImagePose,
-    InjectFaultRequest, ObjectPlacement, Pose, SetObjectPoseRequest, SetSpeedSliderRequest,
+    ClearFaultsRequest, ControllerLog, ControllerStatus, Fault, GetControllerLogRequest, GetGroundTruthRequest,
+    GroundTruth, HandGuideRequest, ImagePose, InjectFaultRequest, ObjectPlacement, Pose, SetObjectPoseRequest,
+    SetRemoteControlRequest, SetSpeedSliderRequest,
 };
 use std::sync::Arc;
 use std::time::Duration;
@@ -39,6 +40,7 @@ fn status(s: &ControllerState) -> ControllerStatus {
         freedrive: s.freedrive,
         speed_slider: s.speed_slider,
         program: s.program.as_ref().map(|p| p.name().to_string()).unwrap_or_default(),
+        remote_control: s.remote_control,
     }
 }
 
@@ -156,5 +158,21 @@ impl SimulatorService for Simulator {
         let mut s = self.state.lock().expect("state lock");
         s.speed_slider = f;
         Ok(Response::new(status(&s)))
+    }
+
+    async fn set_remote_control(
+        &self,
+        request: Request<SetRemoteControlRequest>,
+    ) -> Result<Response<ControllerStatus>, Status> {
+        let remote = request.into_inner().remote;
+        let mut s = self.state.lock().expect("state lock");
+        s.remote_control = remote;
+        s.log(format!("control mode: {}", if remote { "remote" } else { "local" }));
+        Ok(Response::new(status(&s)))
+    }
+
+    async fn get_controller_log(&self, _: Request<GetControllerLogRequest>) -> Result<Response<ControllerLog>, Status> {
+        let lines = self.state.lock().expect("state lock").log.clone();
+        Ok(Response::new(ControllerLog { lines }))
     }
 }

@@ -33,6 +33,14 @@ fn start(host: &str, grpc_port: u16, scene: bool) -> UrSim {
     sim
 }
 
+/// Sends a script to the primary port as any client does, and lets it arrive.
+fn send_script(host: &str, text: &str) {
+    let mut stream = std::net::TcpStream::connect((host, 30001)).unwrap();
+    std::io::Write::write_all(&mut stream, text.as_bytes()).unwrap();
+    drop(stream);
+    std::thread::sleep(Duration::from_millis(300));
+}
+
 /// grpcurl with a JSON body; stdout, or the error text when it fails.
 fn grpcurl(address: &str, method: &str, body: &str) -> Result<String, String> {
     let out = Command::new(GRPCURL)
@@ -137,6 +145,17 @@ fn the_object_is_placed_and_its_truth_read_with_grpcurl() {
     assert!(err.contains("FailedPrecondition") && err.contains("freedrive is off"), "{err}");
     // The stall fault lifts by itself after its duration.
     grpcurl(&grpc, "InjectFault", r#"{"fault": "FAULT_RTDE_STALL", "duration_ms": 200}"#).unwrap();
+    // Local control: a script sent is dropped, and the log says so; a script the
+    // controller cannot compile is named with its line.
+    let local = json(&grpcurl(&grpc, "SetRemoteControl", r#"{"remote": false}"#).unwrap());
+    assert!(local.get("remoteControl").is_none(), "false is left out of the JSON: {local}");
+    send_script(host, "def probe():\n  sync()\nend\n");
+    grpcurl(&grpc, "SetRemoteControl", r#"{"remote": true}"#).unwrap();
+    send_script(host, "def broken():\n  x = = 1\nend\n");
+    let log = json(&grpcurl(&grpc, "GetControllerLog", "{}").unwrap());
+    let lines: Vec<&str> = log["lines"].as_array().unwrap().iter().map(|l| l.as_str().unwrap()).collect();
+    assert!(lines.iter().any(|l| l.contains("dropped") && l.contains("local control")), "{lines:?}");
+    assert!(lines.iter().any(|l| l.starts_with("script rejected: line 2")), "{lines:?}");
     // Listed by reflection, as grpcurl users find it.
     let out = Command::new(GRPCURL).args(["-plaintext", &grpc, "list"]).output().unwrap();
     let list = String::from_utf8_lossy(&out.stdout);

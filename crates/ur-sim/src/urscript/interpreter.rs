@@ -390,14 +390,7 @@ impl Interpreter {
         named: &[(String, Expr)],
         ctl: &mut dyn Controller,
     ) -> Step<Flow> {
-        let mut values = Vec::with_capacity(args.len());
-        for a in args {
-            values.push(self.eval(i, a, ctl)?);
-        }
-        let mut options = HashMap::new();
-        for (key, e) in named {
-            options.insert(key.as_str(), self.eval(i, e, ctl)?);
-        }
+        let (values, options) = self.arguments(i, args, named, ctl)?;
         let number = |key: &str, position: usize, default: f64| -> Step<f64> {
             match options.get(key).or(values.get(position)) {
                 Some(v) => v.number().map_err(|e| format!("{name}: {key}: {e}")),
@@ -438,6 +431,25 @@ impl Interpreter {
             }
         }
         Ok(flow)
+    }
+
+    /// A call's positional and named arguments, evaluated left to right.
+    fn arguments<'a>(
+        &mut self,
+        i: usize,
+        args: &[Expr],
+        named: &'a [(String, Expr)],
+        ctl: &mut dyn Controller,
+    ) -> Step<(Vec<Value>, HashMap<&'a str, Value>)> {
+        let mut values = Vec::with_capacity(args.len());
+        for a in args {
+            values.push(self.eval(i, a, ctl)?);
+        }
+        let mut options = HashMap::new();
+        for (key, e) in named {
+            options.insert(key.as_str(), self.eval(i, e, ctl)?);
+        }
+        Ok((values, options))
     }
 
     fn eval(&mut self, i: usize, e: &Expr, ctl: &mut dyn Controller) -> Step<Value> {
@@ -513,14 +525,7 @@ impl Interpreter {
                 if matches!(name.as_str(), "sync" | "sleep" | "movel" | "movej" | "stopl" | "stopj") {
                     return Err(format!("{name}() uses physical time: call it as a statement"));
                 }
-                let mut values = Vec::with_capacity(args.len());
-                for a in args {
-                    values.push(self.eval(i, a, ctl)?);
-                }
-                let mut options = HashMap::new();
-                for (key, e) in named {
-                    options.insert(key.as_str(), self.eval(i, e, ctl)?);
-                }
+                let (values, options) = self.arguments(i, args, named, ctl)?;
                 self.builtin(name, &values, &options, ctl)?
             }
         })
