@@ -19,7 +19,11 @@ use ur_rtde::Value;
 /// Commands of ur_rtde's control script that the simulator executes.
 const MOVEJ: i32 = 1;
 const MOVEL: i32 = 3;
+const STOPL: i32 = 33;
+const STOPJ: i32 = 34;
 const STOP_SCRIPT: i32 = 255;
+/// ur_rtde's async progress word: bit 15 while an asynchronous operation runs.
+const ASYNC_RUNNING: i32 = 1 << 15;
 
 /// A program the controller runs.
 #[derive(Debug, Clone)]
@@ -286,10 +290,16 @@ fn set_state_word(s: &mut ControllerState, word: i32) {
 }
 
 /// ur_rtde's control script: `input_int_register_0` = command, doubles 0..7 = target,
-/// speed, acceleration; `output_int_register_0` = 1 ready, 2 done.
+/// speed, acceleration, `input_int_register_1` = asynchronous; `output_int_register_0`
+/// = 1 ready, 2 done. An asynchronous move is "done" at once and runs on while the
+/// script takes commands (a stop, say); `output_int_register_2` shows it running
+/// (bit 15) until it ends, as ur_rtde's async progress word does.
 fn step_ur_rtde(s: &mut ControllerState, dt: f64) {
+    let running_async = int_at(&s.outputs, "output_int_register_2") & ASYNC_RUNNING != 0;
     match advance(s, dt) {
-        Progress::Moving => return,
+        Progress::Moving if !running_async => return,
+        Progress::Moving => {}
+        Progress::Done if running_async => set_int(s, "output_int_register_2", 0),
         Progress::Done => return set_state_word(s, 2),
         Progress::Failed => {
             // As a real script does on an inverse-kinematics failure: it stops.
@@ -314,8 +324,24 @@ fn step_ur_rtde(s: &mut ControllerState, dt: f64) {
             let id = s.next_motion;
             s.next_motion += 1;
             s.motion = Some(Motion::new(id, space, s.target_q, &s.tcp(), target, args[6], args[7]));
+            if int_at(&s.inputs, "input_int_register_1") != 0 {
+                set_int(s, "output_int_register_2", ASYNC_RUNNING);
+                set_state_word(s, 2);
+            }
+        }
+        STOPL | STOPJ => {
+            let a = double_inputs(s, 0, 1)[0];
+            let space = if command == STOPL { Space::Tool } else { Space::Joint };
+            if let Some(m) = s.motion.as_mut() {
+                m.brake(space, a.max(1e-3), 0.0);
+            }
+            set_state_word(s, 2);
         }
         // Commands the simulator does not model are acknowledged as done.
         _ => set_state_word(s, 2),
     }
+}
+
+fn set_int(s: &mut ControllerState, name: &str, value: i32) {
+    s.outputs.insert(name.into(), Value::Int32(value));
 }

@@ -239,3 +239,44 @@ first.disconnect()
     let out = tokio::task::spawn_blocking(move || run_python(&script)).await.unwrap();
     assert!(out.contains("refused:") && out.contains("already in use"), "{out}");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_asynchronous_ur_rtde_move_l_runs_on_and_stops_on_stop_l() {
+    let host = "127.0.0.49";
+    let sim = running_sim(host).await;
+    let start = sim.state.lock().unwrap().actual_tcp_pose;
+    let target = [start[0], start[1], start[2] - 0.15, start[3], start[4], start[5]];
+    let script = format!(
+        r#"
+import time, rtde_control, rtde_receive
+c = rtde_control.RTDEControlInterface("{host}")
+r = rtde_receive.RTDEReceiveInterface("{host}", 500.0, ["actual_TCP_pose"])
+t0 = time.time()
+print("moveL", int(c.moveL({target:?}, 0.05, 0.5, True)), time.time() - t0)
+time.sleep(0.5)
+print("running", c.getAsyncOperationProgress())
+z0 = r.getActualTCPPose()[2]
+c.stopL(2.0)
+time.sleep(0.3)
+print("stopped", c.getAsyncOperationProgress(), abs(r.getActualTCPPose()[2] - z0))
+r.disconnect()
+c.stopScript()
+c.disconnect()
+"#
+    );
+    let out = tokio::task::spawn_blocking(move || run_python(&script)).await.unwrap();
+    let values = |key: &str| {
+        let l = out.lines().find(|l| l.starts_with(key)).unwrap_or_else(|| panic!("no {key} in {out}"));
+        numbers(&l[key.len()..])
+    };
+    let moved = values("moveL");
+    assert_eq!(moved[0], 1.0, "{out}");
+    assert!(moved[1] < 0.3, "an asynchronous moveL returns at once: {out}");
+    assert!(values("running")[0] >= 0.0, "ur-rtde sees the move running: {out}");
+    let stopped = values("stopped");
+    assert!(stopped[0] < 0.0, "ur-rtde sees it over: {out}");
+    // 0.05 m/s braked at 2 m/s²: under a millimetre after the stop.
+    assert!(stopped[1] < 0.002, "{out}");
+    let z = sim.state.lock().unwrap().actual_tcp_pose[2];
+    assert!((z - target[2]).abs() > 0.1, "the arm went on to the target (z {z})");
+}
