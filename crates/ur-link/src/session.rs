@@ -244,7 +244,14 @@ impl RtdeSession {
         let deadline = tokio::time::Instant::now() + self.reader.timeout;
         loop {
             let left = deadline.saturating_duration_since(tokio::time::Instant::now());
-            match self.reader.read_package(what, left).await? {
+            // A timeout names the whole wait, not what was left of it after messages.
+            let reply = self.reader.read_package(what, left).await.map_err(|e| match e {
+                RtdeError::Timeout { address, what, .. } => {
+                    RtdeError::Timeout { address, what, seconds: self.reader.timeout.as_secs_f64() }
+                }
+                other => other,
+            })?;
+            match reply {
                 Package::TextMessage { message, source, level } => {
                     tracing::warn!(address = %self.reader.address, ?level, %source, "controller during {what}: {message}");
                 }

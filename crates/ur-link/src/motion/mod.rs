@@ -532,10 +532,8 @@ impl MotionClient {
             return Ok(self.tcp_pose());
         }
         let timeout = self.config.timeout;
-        match self.run(command, space, [0.0; 6], 0.0, deceleration, timeout).await {
-            Ok(()) => Ok(self.tcp_pose()),
-            Err(e) => Err(e),
-        }
+        self.run(command, space, [0.0; 6], 0.0, deceleration, timeout).await?;
+        Ok(self.tcp_pose())
     }
 
     /// The controller's own check of `pose` (`get_inverse_kin` near the current

@@ -264,9 +264,7 @@ impl Interpreter {
         let t = &mut self.threads[i];
         t.alive = false;
         t.stack.clear();
-        if t.critical > 0 {
-            t.critical = 0;
-        }
+        t.critical = 0;
         if i == 0 {
             self.outcome = Outcome::Finished;
         }
