@@ -5,8 +5,14 @@ use prost::Message;
 use std::path::PathBuf;
 
 const FILES: &[&str] = &[
-    "pr3/v1/common.proto", "pr3/v1/camera.proto", "pr3/v1/pose.proto", "pr3/v1/registry.proto",
-    "pr3/v1/training.proto", "pr3/v1/simulator.proto",
+    "pr3/v1/common.proto",
+    "pr3/v1/camera.proto",
+    "pr3/v1/pose.proto",
+    "pr3/v1/registry.proto",
+    "pr3/v1/training.proto",
+    "pr3/v1/simulator.proto",
+    "pr3/v1/teach.proto",
+    "pr3/v1/orchestrator.proto",
 ];
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

@@ -16,6 +16,7 @@ pub mod deadline;
 pub mod server;
 pub mod status;
 mod telemetry;
+pub mod time;
 
 pub use args::{GrpcServerArgs, ServerLimits};
 pub use deadline::Deadline;

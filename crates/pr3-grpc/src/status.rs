@@ -85,6 +85,7 @@ pub fn store(error: &pr3_store::StoreError, context: &str) -> Status {
         StoreError::FailedPrecondition(message) => failed_precondition("STATE", "", message.clone()),
         StoreError::Conflict(message) => aborted(message.clone()),
         StoreError::Invalid { field, reason } => invalid_argument(field, reason.clone()),
+        StoreError::InvalidPath { path, reason } => invalid_argument(path, reason.clone()),
         StoreError::Unavailable(message) => unavailable(message.clone()),
         StoreError::Internal { .. } => internal(context, error),
     }

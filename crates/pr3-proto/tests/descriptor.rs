@@ -13,7 +13,18 @@ fn the_descriptor_set_pins_the_services_of_the_api() {
         .flat_map(|f| f.service.iter().map(|s| format!("pr3.v1.{}", s.name())))
         .collect();
     services.sort();
-    assert_eq!(services, ["pr3.v1.CameraService", "pr3.v1.ModelRegistry", "pr3.v1.PoseService", "pr3.v1.SimulatorService", "pr3.v1.TrainingService"]);
+    assert_eq!(
+        services,
+        [
+            "pr3.v1.CameraService",
+            "pr3.v1.ModelRegistry",
+            "pr3.v1.MotionOrchestrator",
+            "pr3.v1.PoseService",
+            "pr3.v1.SimulatorService",
+            "pr3.v1.TeachStore",
+            "pr3.v1.TrainingService"
+        ]
+    );
     // Every enum starts with its _UNSPECIFIED zero value (buf's STANDARD rule).
     for file in set.file.iter().filter(|f| f.package() == "pr3.v1") {
         for e in &file.enum_type {

@@ -1,6 +1,7 @@
 //! Artifacts: model folders by content (a model folder is stored under the SHA-256
 //! of its weights file, so the same network is stored once, and a registry row
-//! names it by that hash alone), and data set revisions by name and number.
+//! names it by that hash alone), data set revisions by name and number, and blobs
+//! (the images recipes and inspection runs refer to) by the SHA-256 of their bytes.
 
 use crate::StoreError;
 use sha2::{Digest, Sha256};
@@ -31,6 +32,12 @@ pub trait ArtifactStore: Send + Sync {
     /// Removes a revision's or a staging folder's files: a change the database
     /// never recorded.
     fn discard_dataset(&self, folder: &Path) -> Result<(), StoreError>;
+    /// Stores `bytes` under their hex SHA-256 (idempotent) and returns it.
+    fn put_blob(&self, bytes: &[u8]) -> Result<String, StoreError>;
+    /// The bytes stored under `sha256`.
+    fn blob(&self, sha256: &str) -> Result<Vec<u8>, StoreError>;
+    /// Whether a blob is stored under `sha256`.
+    fn has_blob(&self, sha256: &str) -> bool;
 }
 
 /// The hex SHA-256 of a model folder's weights file.
@@ -51,7 +58,14 @@ impl LocalArtifacts {
     pub fn open(root: &Path) -> Result<Self, StoreError> {
         std::fs::create_dir_all(root.join("models")).map_err(|e| io_error(root, e))?;
         std::fs::create_dir_all(root.join("datasets")).map_err(|e| io_error(root, e))?;
+        std::fs::create_dir_all(root.join("blobs")).map_err(|e| io_error(root, e))?;
         Ok(Self { root: root.to_owned() })
+    }
+
+    /// Where the blob `sha256` lives; `None` when `sha256` is not a hash (so no
+    /// name can reach outside the folder).
+    fn blob_path(&self, sha256: &str) -> Option<PathBuf> {
+        crate::recipes::is_sha256(sha256).then(|| self.root.join("blobs").join(sha256))
     }
 
     fn dataset_root(&self, dataset: &str) -> Result<PathBuf, StoreError> {
@@ -130,6 +144,40 @@ impl ArtifactStore for LocalArtifacts {
             _ => Ok(()),
         }
     }
+
+    fn put_blob(&self, bytes: &[u8]) -> Result<String, StoreError> {
+        self.write_blob(bytes)
+    }
+
+    fn blob(&self, sha256: &str) -> Result<Vec<u8>, StoreError> {
+        let not_found = || StoreError::NotFound { kind: "image", name: sha256.into() };
+        let path = self.blob_path(sha256).ok_or_else(not_found)?;
+        match std::fs::read(&path) {
+            Ok(bytes) => Ok(bytes),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Err(not_found()),
+            Err(e) => Err(io_error(&path, e)),
+        }
+    }
+
+    fn has_blob(&self, sha256: &str) -> bool {
+        self.blob_path(sha256).is_some_and(|path| path.is_file())
+    }
+}
+
+impl LocalArtifacts {
+    fn write_blob(&self, bytes: &[u8]) -> Result<String, StoreError> {
+        let sha256 = format!("{:x}", Sha256::digest(bytes));
+        let target = self.blob_path(&sha256).expect("a digest is a hash");
+        if target.is_file() {
+            return Ok(sha256);
+        }
+        // Write beside it, then rename: a reader never sees half an image.
+        let n = STAGED.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let partial = target.with_extension(format!("partial-{}-{n}", std::process::id()));
+        std::fs::write(&partial, bytes).map_err(|e| io_error(&partial, e))?;
+        std::fs::rename(&partial, &target).map_err(|e| io_error(&target, e))?;
+        Ok(sha256)
+    }
 }
 
 fn copy_dir(from: &Path, to: &Path) -> Result<(), StoreError> {
@@ -169,5 +217,20 @@ mod tests {
         assert_eq!(std::fs::read(stored.join("template/label.json")).unwrap(), b"{}");
         assert!(matches!(store.model_folder(&"0".repeat(64)), Err(StoreError::NotFound { .. })));
         assert!(store.model_folder("../../etc").is_err(), "only hashes name artifacts");
+    }
+
+    #[test]
+    fn a_blob_is_stored_once_under_the_hash_of_its_bytes() {
+        let tmp = tempfile::tempdir().unwrap();
+        let store = LocalArtifacts::open(tmp.path()).unwrap();
+        let sha = store.put_blob(b"an image").unwrap();
+        assert_eq!(sha, format!("{:x}", Sha256::digest(b"an image")));
+        assert_eq!(store.put_blob(b"an image").unwrap(), sha, "idempotent");
+        assert_eq!(store.blob(&sha).unwrap(), b"an image");
+        assert!(store.has_blob(&sha) && !store.has_blob(&"0".repeat(64)));
+        assert!(matches!(store.blob(&"0".repeat(64)), Err(StoreError::NotFound { kind: "image", .. })));
+        assert!(matches!(store.blob("../../etc/passwd"), Err(StoreError::NotFound { .. })), "only hashes name blobs");
+        let leftovers = std::fs::read_dir(tmp.path().join("blobs")).unwrap().count();
+        assert_eq!(leftovers, 1, "no partial files left");
     }
 }

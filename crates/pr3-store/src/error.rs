@@ -18,6 +18,10 @@ pub enum StoreError {
     /// A value the store cannot take (a bad name, a malformed URL).
     #[error("{field}: {reason}")]
     Invalid { field: &'static str, reason: String },
+    /// The same, for a field whose path is only known at run time
+    /// (`viewpoints[2].speed`).
+    #[error("{path}: {reason}")]
+    InvalidPath { path: String, reason: String },
     /// The database cannot be reached or went away; retry later.
     #[error("database unavailable: {0}")]
     Unavailable(String),

@@ -6,6 +6,7 @@ use crate::models::{ModelRef, ServedModel};
 use crate::outcome::{Outcome, PlacementWindow};
 use crate::pipeline::{EncodedImage, PoseAnswer, PoseRequest};
 use image::ImageFormat;
+use pr3_grpc::time::timestamp;
 use pr3_proto::v1 as proto;
 use pr3_types::ImagePose;
 
@@ -123,10 +124,6 @@ impl From<&ServedModel> for proto::ServedModel {
             symmetry_order: model.symmetry_order(),
         }
     }
-}
-
-fn timestamp(ms: i64) -> prost_types::Timestamp {
-    prost_types::Timestamp { seconds: ms.div_euclid(1000), nanos: (ms.rem_euclid(1000) * 1_000_000) as i32 }
 }
 
 /// A registry version as the API shows it.

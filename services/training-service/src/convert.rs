@@ -2,12 +2,9 @@
 
 use crate::progress::{JobProgress, Validation};
 use crate::request::Options;
+use pr3_grpc::time::timestamp;
 use pr3_proto::v1 as pb;
 use pr3_store::{DatasetRevision, JobRecord, JobState};
-
-pub fn timestamp(ms: i64) -> prost_types::Timestamp {
-    prost_types::Timestamp { seconds: ms.div_euclid(1000), nanos: (ms.rem_euclid(1000) * 1_000_000) as i32 }
-}
 
 pub fn revision(r: &DatasetRevision) -> pb::DatasetRevision {
     let c = &r.contents;
@@ -163,6 +160,9 @@ mod tests {
         let back = struct_to_json(wire);
         assert_eq!(back["keypoints"][0]["object_frame_m"][0], 0.1);
         assert_eq!(back["symmetry_order"].as_u64(), Some(2), "counts stay integers");
-        assert_eq!((back["name"].as_str(), back["ok"].as_bool(), back["x"].is_null()), (Some("jenga"), Some(true), true));
+        assert_eq!(
+            (back["name"].as_str(), back["ok"].as_bool(), back["x"].is_null()),
+            (Some("jenga"), Some(true), true)
+        );
     }
 }
