@@ -85,24 +85,58 @@ impl DhParams {
         Ok(out)
     }
 
+    /// Every solution with each joint at its 2π-equivalent nearest `reference`
+    /// within the limits (solutions that cannot be left out), or why there is none.
+    fn solutions_near(&self, flange: &Isometry3<f64>, reference: &Joints) -> Result<Vec<Joints>, IkError> {
+        let all = self.inverse_all(flange, reference[5])?;
+        let count = all.len();
+        let near: Vec<Joints> = all
+            .into_iter()
+            .filter_map(|q| {
+                let mut near = [0.0; 6];
+                for j in 0..6 {
+                    near[j] = nearest_equivalent(q[j], reference[j])?;
+                }
+                Some(near)
+            })
+            .collect();
+        if near.is_empty() {
+            return Err(IkError::OutsideLimits {
+                pose: crate::TcpPose::from_isometry(flange).0,
+                count,
+                limit_deg: JOINT_LIMIT_RAD.to_degrees(),
+            });
+        }
+        Ok(near)
+    }
+
     /// The solution nearest `current` (largest single joint move smallest), each
     /// joint taken at the 2π-equivalent nearest its current angle within the limits.
     pub fn inverse_nearest(&self, flange: &Isometry3<f64>, current: &Joints) -> Result<Joints, IkError> {
-        let all = self.inverse_all(flange, current[5])?;
-        let count = all.len();
-        let candidates = all.into_iter().filter_map(|q| {
-            let mut near = [0.0; 6];
-            for j in 0..6 {
-                near[j] = nearest_equivalent(q[j], current[j])?;
-            }
-            Some(near)
-        });
         let cost = |q: &Joints| q.iter().zip(current).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-        candidates.min_by(|a, b| cost(a).total_cmp(&cost(b))).ok_or(IkError::OutsideLimits {
-            pose: crate::TcpPose::from_isometry(flange).0,
-            count,
-            limit_deg: JOINT_LIMIT_RAD.to_degrees(),
-        })
+        let near = self.solutions_near(flange, current)?;
+        Ok(*near.iter().min_by(|a, b| cost(a).total_cmp(&cost(b))).expect("not empty"))
+    }
+
+    /// The solution in the configuration of `taught`: the same elbow (sign of θ3)
+    /// and wrist (sign of sin θ5) branch, and of those the one whose shoulder,
+    /// elbow and wrist 1-2 joints change least (so the shoulder branch stays too),
+    /// base and wrist 3 taken at their 2π-equivalents nearest `taught`. It is where
+    /// a straight-line move from a pose in that configuration ends, however far
+    /// base and wrist 3 turn on the way (which [`Self::inverse_nearest`], ranking by
+    /// the largest move of any joint, trades for a flip of the arm). When no
+    /// solution has the taught branch, the nearest of the others is returned: the
+    /// caller sees the flip in its signs.
+    pub fn inverse_in_configuration(&self, flange: &Isometry3<f64>, taught: &Joints) -> Result<Joints, IkError> {
+        let near = self.solutions_near(flange, taught)?;
+        let branch = |q: &Joints| (q[2] >= 0.0, q[4].sin() >= 0.0);
+        let change =
+            |q: &Joints, joints: std::ops::Range<usize>| joints.map(|j| (q[j] - taught[j]).abs()).fold(0.0, f64::max);
+        let rank = |a: &&Joints, b: &&Joints| {
+            change(a, 1..5).total_cmp(&change(b, 1..5)).then(change(a, 0..6).total_cmp(&change(b, 0..6)))
+        };
+        let same_branch = near.iter().filter(|q| branch(q) == branch(taught)).min_by(rank);
+        Ok(*same_branch.or_else(|| near.iter().min_by(rank)).expect("not empty"))
     }
 }
 

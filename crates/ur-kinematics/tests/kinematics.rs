@@ -53,3 +53,31 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn a_half_turn_of_the_tool_keeps_the_taught_configuration() {
+    use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+    // Elbow up, the tool pointing straight down (θ2 + θ3 + θ4 = −90°) in front of
+    // the base; it then turns about the vertical through itself, as a straight-line
+    // move would take it: only wrist 3 follows.
+    let taught = [-FRAC_PI_2, -1.6, 1.6, -FRAC_PI_2, -FRAC_PI_2, 0.0];
+    let pose = UR5E.forward(&taught);
+    let about_tool = |angle: f64| {
+        let c = pose.translation.vector;
+        Isometry3::from_parts(Translation3::from(c), UnitQuaternion::from_axis_angle(&Vector3::z_axis(), angle))
+            * Isometry3::from_parts(Translation3::from(-c), UnitQuaternion::identity())
+            * pose
+    };
+    for degrees in [-170.0f64, -90.0, 45.0, 170.0] {
+        let turned = about_tool(degrees.to_radians());
+        let q = UR5E.inverse_in_configuration(&turned, &taught).unwrap();
+        let shape = (1..5).map(|j| (q[j] - taught[j]).abs()).fold(0.0, f64::max);
+        assert!(shape < 1e-6, "{degrees}°: joints 2-5 change {shape} rad: {q:?}");
+        // The flange's z axis points down: a turn about the base's +z is one about
+        // the flange's −z.
+        assert!(((q[5] - taught[5]) + degrees.to_radians()).abs() < 1e-6, "wrist 3 takes the turn: {q:?}");
+        let reached = TcpPose::from_isometry(&UR5E.forward(&q));
+        let (d, a) = reached.error_to(&TcpPose::from_isometry(&turned));
+        assert!(d < 1e-9 && a < 1e-9);
+    }
+}

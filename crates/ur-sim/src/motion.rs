@@ -52,6 +52,7 @@ struct Braking {
 }
 
 /// Where the arm is after a step of a motion.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Step {
     Moving,
     Done,
@@ -62,12 +63,25 @@ pub enum Step {
 impl Motion {
     /// A move from joints `from_q` (the TCP at `tcp`) to `target`: a TCP pose for
     /// `Space::Tool`, joint angles for `Space::Joint`.
-    pub fn new(id: u64, space: Space, from_q: [f64; 6], tcp: &Isometry3<f64>, target: [f64; 6], v: f64, a: f64) -> Self {
+    pub fn new(
+        id: u64,
+        space: Space,
+        from_q: [f64; 6],
+        tcp: &Isometry3<f64>,
+        target: [f64; 6],
+        v: f64,
+        a: f64,
+    ) -> Self {
         let from_pose = UR5E.forward(&from_q) * tcp;
         let (to_pose, to_q, distance, v_max, a_max) = match space {
             Space::Tool => {
                 let to = TcpPose(target).to_isometry();
-                let d = (to.translation.vector - from_pose.translation.vector).norm();
+                // The path parameter covers the translation and the turn alike (metres
+                // and radians, as the controller takes v and a for a move that mostly
+                // turns), so a pure rotation takes time too instead of jumping.
+                let d = (to.translation.vector - from_pose.translation.vector)
+                    .norm()
+                    .max(from_pose.rotation.angle_to(&to.rotation));
                 (to, None, d, MAX_TOOL_SPEED, MAX_TOOL_ACCEL)
             }
             Space::Joint => {
@@ -224,7 +238,35 @@ impl Trapezoid {
 
 #[cfg(test)]
 mod tests {
-    use super::Trapezoid;
+    use super::{Motion, Space, Step, Trapezoid};
+    use nalgebra::Isometry3;
+    use ur_kinematics::{TcpPose, UR5E};
+
+    #[test]
+    fn a_pure_rotation_takes_the_time_of_its_angle() {
+        let q = [-1.5707963, -1.6, 1.6, -1.6, -1.5707963, 0.0];
+        let start = TcpPose::from_isometry(&UR5E.forward(&q));
+        let turned = {
+            let mut t = start.to_isometry();
+            t.rotation = nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Vector3::z_axis(), 0.2) * t.rotation;
+            TcpPose::from_isometry(&t)
+        };
+        let tcp = Isometry3::identity();
+        let mut motion = Motion::new(1, Space::Tool, q, &tcp, turned.0, 0.25, 1.2);
+        // 0.2 rad at 0.25 "m/s" as rad/s with 1.2 /s² ramps: not an instant jump.
+        let expected = Trapezoid::new(0.2, 0.25, 1.2, 3.0, 150.0).duration();
+        let (step, _) = motion.advance(0.002, 1.0, q, &tcp);
+        assert_eq!(step, Step::Moving, "one cycle does not finish a turn of 0.2 rad");
+        let (mut step, mut at) = (Step::Moving, q);
+        let mut t = 0.002;
+        while step == Step::Moving {
+            (step, at) = motion.advance(0.002, 1.0, at, &tcp);
+            t += 0.002;
+        }
+        assert!((t - expected).abs() < 0.005, "{t} s vs {expected} s");
+        let (d, angle) = TcpPose::from_isometry(&UR5E.forward(&at)).error_to(&turned);
+        assert!(d < 1e-9 && angle < 1e-9, "ends at the target: {d} m, {angle} rad");
+    }
 
     #[test]
     fn trapezoid_and_triangle_profiles() {

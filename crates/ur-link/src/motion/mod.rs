@@ -123,7 +123,8 @@ impl StopHandle {
     /// Asks the program to decelerate at `deceleration` (m/s² after a move_l,
     /// rad/s² after a move_j).
     pub fn stop(&self, deceleration: f64) {
-        let command = if self.joint.load(std::sync::atomic::Ordering::SeqCst) { reg::CMD_STOPJ } else { reg::CMD_STOPL };
+        let command =
+            if self.joint.load(std::sync::atomic::Ordering::SeqCst) { reg::CMD_STOPJ } else { reg::CMD_STOPL };
         let sequence = self.shared.next_sequence();
         self.shared.send(command, sequence, [0.0; 6], 0.0, deceleration);
     }
@@ -171,7 +172,10 @@ fn outputs() -> Vec<String> {
     ]
     .iter()
     .map(|s| s.to_string())
-    .chain([reg::OUT_STATE, reg::OUT_SEQUENCE, reg::OUT_PROGRAM, reg::OUT_CHECK, reg::OUT_HEARTBEAT, reg::OUT_WATCHDOG_S].map(String::from))
+    .chain(
+        [reg::OUT_STATE, reg::OUT_SEQUENCE, reg::OUT_PROGRAM, reg::OUT_CHECK, reg::OUT_HEARTBEAT, reg::OUT_WATCHDOG_S]
+            .map(String::from),
+    )
     .chain((reg::OUT_JOINTS_FIRST..reg::OUT_JOINTS_FIRST + 6).map(|i| format!("output_double_register_{i}")))
     .collect()
 }
@@ -260,7 +264,8 @@ impl MotionClient {
         // Continue the program's sequence numbers rather than repeat one.
         let sequence = int(&first, reg::OUT_SEQUENCE) as i32;
         let (commands, _) = watch::channel(Command::none(sequence));
-        let shared = Arc::new(Shared { commands: Arc::new(commands), sequence: std::sync::atomic::AtomicI32::new(sequence) });
+        let shared =
+            Arc::new(Shared { commands: Arc::new(commands), sequence: std::sync::atomic::AtomicI32::new(sequence) });
         let (state, reader, writer) = Self::start_tasks(&config, &shared, session, first);
         Ok(Self {
             config,
@@ -346,6 +351,22 @@ impl MotionClient {
     /// Sessions opened after the first ([`MotionClient::reconnect`]).
     pub fn reconnects(&self) -> u64 {
         self.reconnects
+    }
+
+    /// Whether the link runs and its state is younger than the stale limit: what
+    /// the getters ([`Self::tcp_pose`], [`Self::safety_mode`], ...) read is the
+    /// controller now. After a lost session it is false until a command (or
+    /// [`Self::reconnect`]) connects again.
+    pub fn is_live(&self) -> bool {
+        !self.link_down() && self.state.borrow().at.elapsed() <= self.config.stale_after
+    }
+
+    /// Waits for the next state package (reconnecting a lost session first), so
+    /// that what the getters read next was sampled after this call: a check right
+    /// after an operator acted (an unlock, a reset) sees the result, not the state
+    /// one period before it.
+    pub async fn refresh(&mut self) -> Result<(), MotionError> {
+        self.fresh().await.map(drop)
     }
 
     fn link_down(&self) -> bool {
@@ -482,7 +503,8 @@ impl MotionClient {
         limits::joints(&target)?;
         self.run(reg::CMD_MOVEJ, Space::Joint, target, v, a, timeout).await?;
         let q = self.joints();
-        let (joint, off) = (0..6).map(|j| (j, (q[j] - target[j]).abs())).fold((0, 0.0), |m, x| if x.1 > m.1 { x } else { m });
+        let (joint, off) =
+            (0..6).map(|j| (j, (q[j] - target[j]).abs())).fold((0, 0.0), |m, x| if x.1 > m.1 { x } else { m });
         if off <= tol.joint_rad {
             Ok(())
         } else {
@@ -545,7 +567,8 @@ impl MotionClient {
         self.run(reg::CMD_CHECK_POSE, Space::Tool, pose.0, 0.0, 0.0, timeout).await?;
         let sample = &self.latest().sample;
         let check = int(sample, reg::OUT_CHECK);
-        let joints = std::array::from_fn(|j| double(sample, &format!("output_double_register_{}", reg::OUT_JOINTS_FIRST + j)));
+        let joints =
+            std::array::from_fn(|j| double(sample, &format!("output_double_register_{}", reg::OUT_JOINTS_FIRST + j)));
         Ok(PoseCheck { joints: (check & 1 != 0).then_some(joints), within_safety_limits: check & 2 != 0 })
     }
 
@@ -567,7 +590,11 @@ impl MotionClient {
     pub async fn set_tcp(&mut self, tcp: TcpPose) -> Result<(), MotionError> {
         limits::finite(&tcp.0)?;
         if tcp.0[..3].iter().map(|x| x * x).sum::<f64>().sqrt() > 1.0 {
-            return Err(MotionError::BadArgument { what: "TCP offset", value: tcp.0.to_vec(), why: "more than 1 m from the flange" });
+            return Err(MotionError::BadArgument {
+                what: "TCP offset",
+                value: tcp.0.to_vec(),
+                why: "more than 1 m from the flange",
+            });
         }
         let timeout = self.config.timeout;
         self.run(reg::CMD_SET_TCP, Space::Tool, tcp.0, 0.0, 0.0, timeout).await
@@ -578,7 +605,11 @@ impl MotionClient {
     pub async fn set_payload(&mut self, mass_kg: f64, cog_m: [f64; 3]) -> Result<(), MotionError> {
         if !(mass_kg.is_finite() && (0.0..=5.0).contains(&mass_kg)) || cog_m.iter().any(|x| !x.is_finite()) {
             let value = [mass_kg].into_iter().chain(cog_m).collect();
-            return Err(MotionError::BadArgument { what: "payload", value, why: "mass 0-5 kg and a finite centre of gravity" });
+            return Err(MotionError::BadArgument {
+                what: "payload",
+                value,
+                why: "mass 0-5 kg and a finite centre of gravity",
+            });
         }
         let timeout = self.config.timeout;
         let target = [mass_kg, cog_m[0], cog_m[1], cog_m[2], 0.0, 0.0];
@@ -692,7 +723,8 @@ impl MotionClient {
             if let Some(e) = fault(sample) {
                 return Err(e);
             }
-            if int(sample, reg::OUT_SEQUENCE) as i32 == sequence && int(sample, reg::OUT_STATE) as i32 == reg::STATE_DONE
+            if int(sample, reg::OUT_SEQUENCE) as i32 == sequence
+                && int(sample, reg::OUT_STATE) as i32 == reg::STATE_DONE
             {
                 return Err(MotionError::Stopped);
             }
