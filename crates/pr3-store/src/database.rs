@@ -66,6 +66,38 @@ impl Database {
         }
     }
 
+    /// The row of revision `revision` of `name` in `table` (whose rows are keyed by
+    /// `key` and `revision`), or of its latest revision (`latest_revision` of the
+    /// row `name` in `parents`) when `revision` is `None`.
+    pub(crate) async fn revision_row(
+        &self,
+        columns: &str,
+        table: &str,
+        key: &str,
+        parents: &str,
+        name: &str,
+        revision: Option<u32>,
+    ) -> Result<Option<sqlx::any::AnyRow>, sqlx::Error> {
+        match revision {
+            Some(r) => {
+                sqlx::query(&self.sql(&format!("SELECT {columns} FROM {table} WHERE {key} = $1 AND revision = $2")))
+                    .bind(name)
+                    .bind(r as i64)
+                    .fetch_optional(self.pool())
+                    .await
+            }
+            None => {
+                sqlx::query(&self.sql(&format!(
+                    "SELECT {columns} FROM {table} WHERE {key} = $1 \
+                     AND revision = (SELECT latest_revision FROM {parents} WHERE name = $1)"
+                )))
+                .bind(name)
+                .fetch_optional(self.pool())
+                .await
+            }
+        }
+    }
+
     /// Closes every connection (waits for those in use).
     pub async fn close(&self) {
         self.pool.close().await

@@ -98,28 +98,11 @@ impl DatasetStore for Database {
 
     async fn revision(&self, dataset: &str, revision: Option<u32>) -> Result<DatasetRevision, StoreError> {
         let sql_error = |e| StoreError::from_sqlx("reading a data set revision", e);
-        let row = match revision {
-            Some(r) => {
-                sqlx::query(
-                    &self.sql(&format!("SELECT {COLUMNS} FROM dataset_revisions WHERE dataset = $1 AND revision = $2")),
-                )
-                .bind(dataset)
-                .bind(r as i64)
-                .fetch_optional(self.pool())
-                .await
-            }
-            None => {
-                sqlx::query(&self.sql(&format!(
-                    "SELECT {COLUMNS} FROM dataset_revisions WHERE dataset = $1 \
-                     AND revision = (SELECT latest_revision FROM datasets WHERE name = $1)"
-                )))
-                .bind(dataset)
-                .fetch_optional(self.pool())
-                .await
-            }
-        }
-        .map_err(sql_error)?
-        .ok_or_else(|| not_found(dataset, revision))?;
+        let row = self
+            .revision_row(COLUMNS, "dataset_revisions", "dataset", "datasets", dataset, revision)
+            .await
+            .map_err(sql_error)?
+            .ok_or_else(|| not_found(dataset, revision))?;
         revision_from_row(&row).map_err(sql_error)
     }
 
@@ -140,14 +123,15 @@ impl DatasetStore for Database {
         let mut tx = self.pool().begin().await.map_err(sql_error)?;
         // Compare and set in the first statement (it writes, so SQLite takes its lock
         // here): the change lands only on the revision it was made on.
-        let moved = sqlx::query(&self.sql(
-            "UPDATE datasets SET latest_revision = latest_revision + 1 WHERE name = $1 AND latest_revision = $2",
-        ))
-        .bind(&new.dataset)
-        .bind(new.parent as i64)
-        .execute(&mut *tx)
-        .await
-        .map_err(sql_error)?;
+        let moved =
+            sqlx::query(&self.sql(
+                "UPDATE datasets SET latest_revision = latest_revision + 1 WHERE name = $1 AND latest_revision = $2",
+            ))
+            .bind(&new.dataset)
+            .bind(new.parent as i64)
+            .execute(&mut *tx)
+            .await
+            .map_err(sql_error)?;
         if moved.rows_affected() == 0 {
             drop(tx);
             let latest = self.revision(&new.dataset, None).await?;

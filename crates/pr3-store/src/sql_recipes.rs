@@ -104,28 +104,11 @@ impl RecipeStore for Database {
 
     async fn recipe(&self, name: &str, revision: Option<u32>) -> Result<RecipeRevision, StoreError> {
         let sql_error = |e| StoreError::from_sqlx("reading a recipe", e);
-        let row = match revision {
-            Some(r) => {
-                sqlx::query(
-                    &self.sql(&format!("SELECT {COLUMNS} FROM recipe_revisions WHERE recipe = $1 AND revision = $2")),
-                )
-                .bind(name)
-                .bind(r as i64)
-                .fetch_optional(self.pool())
-                .await
-            }
-            None => {
-                sqlx::query(&self.sql(&format!(
-                    "SELECT {COLUMNS} FROM recipe_revisions WHERE recipe = $1 \
-                     AND revision = (SELECT latest_revision FROM recipes WHERE name = $1)"
-                )))
-                .bind(name)
-                .fetch_optional(self.pool())
-                .await
-            }
-        }
-        .map_err(sql_error)?
-        .ok_or_else(|| not_found(name, revision))?;
+        let row = self
+            .revision_row(COLUMNS, "recipe_revisions", "recipe", "recipes", name, revision)
+            .await
+            .map_err(sql_error)?
+            .ok_or_else(|| not_found(name, revision))?;
         revision_from_row(&row)
     }
 

@@ -156,12 +156,7 @@ async fn steps(
         async move { db.save_run(&run_id, &model_id, &json).await }
     };
 
-    let moving = Instant::now();
-    cell.robot
-        .move_l(TcpPose(p0.tcp_pose), p0.speed.unwrap_or(cell.limits.default_speed))
-        .await
-        .map_err(OrchestratorError::from)?;
-    doc.motion_ms += moving.elapsed().as_secs_f64() * 1e3;
+    to_p0(cell, &p0, doc).await?;
     events.emit(Event::AtMeasurementPose(crate::record::pose(&p0.tcp_pose))).await;
 
     let measurement = cell.measure(&recipe.recipe.model).await?;
@@ -208,11 +203,15 @@ async fn steps(
         save(doc, &measurement.estimate.model_id).await.map_err(OrchestratorError::from)?;
         events.emit(Event::Visited(pb::ViewpointVisit::from(&visit))).await;
     }
+    to_p0(cell, &p0, doc).await?;
+    Ok(())
+}
+
+/// Moves to P0 (at its own speed, else the cell's default), counting motion time.
+async fn to_p0(cell: &Cell, p0: &pr3_store::recipes::Viewpoint, doc: &mut RunDoc) -> Result<(), Ended> {
     let moving = Instant::now();
-    cell.robot
-        .move_l(TcpPose(p0.tcp_pose), p0.speed.unwrap_or(cell.limits.default_speed))
-        .await
-        .map_err(OrchestratorError::from)?;
+    let speed = p0.speed.unwrap_or(cell.limits.default_speed);
+    cell.robot.move_l(TcpPose(p0.tcp_pose), speed).await.map_err(OrchestratorError::from)?;
     doc.motion_ms += moving.elapsed().as_secs_f64() * 1e3;
     Ok(())
 }

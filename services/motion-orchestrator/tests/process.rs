@@ -13,26 +13,15 @@ async fn a_restart_interrupts_the_run_it_left_and_grpcurl_sees_why() {
     let state = tempfile::tempdir().unwrap();
     let url = format!("sqlite:{}", state.path().join("registry.db").display());
     let db = Database::connect(&url).await.unwrap();
-    let left = db
-        .start_run(NewRun {
-            cell: "cell-7".into(),
-            recipe: "duck".into(),
-            revision: 2,
-            model_id: String::new(),
-            record_json: "{}".into(),
-        })
-        .await
-        .unwrap();
-    let other_cell = db
-        .start_run(NewRun {
-            cell: "cell-8".into(),
-            recipe: "duck".into(),
-            revision: 2,
-            model_id: String::new(),
-            record_json: "{}".into(),
-        })
-        .await
-        .unwrap();
+    let running = |cell: &str| NewRun {
+        cell: cell.into(),
+        recipe: "duck".into(),
+        revision: 2,
+        model_id: String::new(),
+        record_json: "{}".into(),
+    };
+    let left = db.start_run(running("cell-7")).await.unwrap();
+    let other_cell = db.start_run(running("cell-8")).await.unwrap();
     db.close().await;
 
     let binary = Path::new(env!("CARGO_BIN_EXE_motion-orchestrator"));
