@@ -57,9 +57,11 @@ impl Ended {
 
 impl From<OrchestratorError> for Ended {
     fn from(error: OrchestratorError) -> Self {
+        // A robot that refuses a move in the middle of a run (a safety stop came
+        // between two moves) has failed the run; REFUSED is the cell's own verdict
+        // before any viewpoint motion.
         let state = match &error {
             OrchestratorError::Robot(RobotError::Stopped) => RunState::Stopped,
-            OrchestratorError::Robot(RobotError::Refused(_)) => RunState::Refused,
             _ => RunState::Failed,
         };
         Self { state, error: error.to_string() }

@@ -420,8 +420,16 @@ async fn a_protective_stop_mid_run_fails_it_and_nothing_moves_until_clear_fault(
         }
         tokio::time::sleep(Duration::from_millis(5)).await;
     }
-    tokio::time::sleep(Duration::from_millis(60)).await;
-    cell.sim.state.lock().unwrap().protective_stop();
+    // The stop comes while the arm is on its way to viewpoint 2, not between moves.
+    loop {
+        let mut state = cell.sim.state.lock().unwrap();
+        if state.motion.is_some() {
+            state.protective_stop();
+            break;
+        }
+        drop(state);
+        tokio::time::sleep(Duration::from_millis(2)).await;
+    }
     let last = running.await.unwrap().unwrap();
     let Some(pb::inspection_event::Event::Ended(run)) = last.event else { panic!("{last:?}") };
     assert_eq!(run.state, pb::RunState::Failed as i32);
