@@ -57,6 +57,7 @@ impl From<OrchestratorError> for Status {
                 RobotError::Latched(_) => status::failed_precondition("FAULT_LATCHED", "robot", message),
                 RobotError::Refused(_) => status::failed_precondition("MOTION_REFUSED", "robot", message),
                 RobotError::Fault(_) => status::failed_precondition("ROBOT_FAULT", "robot", message),
+                RobotError::NotNormal(_) => status::failed_precondition("CONTROLLER_NOT_NORMAL", "robot", message),
                 RobotError::Stopped => status::aborted(message),
                 RobotError::Unavailable { .. } => status::unavailable(message),
             },

@@ -37,21 +37,6 @@ fn required(text: &str, field: &str) -> Result<(), OrchestratorError> {
     Ok(())
 }
 
-fn calibration_to_wire(c: &pr3_store::recipes::CameraCalibration) -> pb::CameraCalibration {
-    let recipe = pr3_store::Recipe { calibration: Some(c.clone()), ..Default::default() };
-    teach_store::convert::recipe_to(&recipe).calibration.expect("set above")
-}
-
-fn reference_to_wire(r: &pr3_store::recipes::ReferencePose) -> pb::ReferencePose {
-    let recipe = pr3_store::Recipe { reference: Some(r.clone()), ..Default::default() };
-    teach_store::convert::recipe_to(&recipe).reference.expect("set above")
-}
-
-fn viewpoint_to_wire(v: &pr3_store::recipes::Viewpoint) -> pb::Viewpoint {
-    let recipe = pr3_store::Recipe { viewpoints: vec![v.clone()], ..Default::default() };
-    teach_store::convert::recipe_to(&recipe).viewpoints.remove(0)
-}
-
 type EventStream = ReceiverStream<Result<pb::InspectionEvent, Status>>;
 
 #[tonic::async_trait]
@@ -77,7 +62,7 @@ impl MotionOrchestrator for OrchestratorApi {
             })
             .collect();
         Ok(Response::new(pb::CalibrateResponse {
-            calibration: Some(calibration_to_wire(&done.calibration)),
+            calibration: Some(teach_store::convert::calibration_to(&done.calibration)),
             samples,
             revision: done.revision.revision,
         }))
@@ -94,7 +79,7 @@ impl MotionOrchestrator for OrchestratorApi {
         Ok(Response::new(pb::BeginTeachResponse {
             session_id: session.id,
             base_revision: session.base_revision,
-            reference: Some(reference_to_wire(&session.reference)),
+            reference: Some(teach_store::convert::reference_to(&session.reference)),
             outcome: session.outcome as i32,
         }))
     }
@@ -123,7 +108,10 @@ impl MotionOrchestrator for OrchestratorApi {
             timeout: duration(r.timeout, "timeout", Duration::from_secs(300))?,
         };
         let (viewpoint, recorded) = teach::record(&self.cell, &r.session_id, recording).await?;
-        Ok(Response::new(pb::RecordViewpointResponse { viewpoint: Some(viewpoint_to_wire(&viewpoint)), recorded }))
+        Ok(Response::new(pb::RecordViewpointResponse {
+            viewpoint: Some(teach_store::convert::viewpoint_to(&viewpoint)),
+            recorded,
+        }))
     }
 
     async fn commit_teach(
@@ -132,14 +120,7 @@ impl MotionOrchestrator for OrchestratorApi {
     ) -> Result<Response<pb::CommitTeachResponse>, Status> {
         let r = request.into_inner();
         let revision = teach::commit(&self.cell, &r.session_id, &r.change).await?;
-        let wire = pb::RecipeRevision {
-            name: revision.name.clone(),
-            revision: revision.revision,
-            change: revision.change.clone(),
-            recipe: Some(teach_store::convert::recipe_to(&revision.recipe)),
-            created_at: Some(pr3_grpc::time::timestamp(revision.created_at_ms)),
-            missing: revision.recipe.missing().into_iter().map(String::from).collect(),
-        };
+        let wire = teach_store::convert::revision_to(&revision);
         Ok(Response::new(pb::CommitTeachResponse { revision: Some(wire) }))
     }
 
@@ -251,12 +232,7 @@ impl MotionOrchestrator for OrchestratorApi {
     }
 
     async fn clear_fault(&self, _: Request<pb::ClearFaultRequest>) -> Result<Response<pb::ClearFaultResponse>, Status> {
-        let cleared = self
-            .cell
-            .robot
-            .clear_fault()
-            .await
-            .map_err(|why| pr3_grpc::status::failed_precondition("CONTROLLER_NOT_NORMAL", "robot", why))?;
+        let cleared = self.cell.robot.clear_fault().await.map_err(OrchestratorError::from)?;
         Ok(Response::new(pb::ClearFaultResponse { cleared: cleared.unwrap_or_default() }))
     }
 }

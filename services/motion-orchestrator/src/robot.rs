@@ -52,6 +52,9 @@ pub enum RobotError {
     /// An operator stopped it.
     #[error("stopped by an operator")]
     Stopped,
+    /// ClearFault found the controller not back to normal; the fault stays latched.
+    #[error("{0}")]
+    NotNormal(String),
     /// The controller cannot be reached, or our program cannot be started there.
     #[error("the robot at {address} is unavailable: {reason}")]
     Unavailable { address: String, reason: String },
@@ -267,25 +270,26 @@ impl Robot {
 
     /// Clears the latched fault when the controller is back to normal (powered,
     /// brakes released, safety NORMAL, not in freedrive); returns the fault cleared.
-    pub async fn clear_fault(&self) -> Result<Option<String>, String> {
-        let unreachable = |e: RobotError| format!("the robot at {} cannot be reached: {e}", self.config.host);
-        let mut guard = self.connected().await.map_err(unreachable)?;
+    pub async fn clear_fault(&self) -> Result<Option<String>, RobotError> {
+        let mut guard = self.connected().await?;
         let client = guard.as_mut().expect("connected");
         // Judged on a package sampled after this call: the operator may have
         // unlocked a moment ago.
-        client.refresh().await.map_err(|e| unreachable(self.unavailable(e)))?;
+        client.refresh().await.map_err(|e| self.unavailable(e))?;
         let (robot, safety) = (client.robot_mode(), client.safety_mode());
         if safety != SafetyMode::Normal && safety != SafetyMode::Reduced {
-            return Err(format!(
+            return Err(RobotError::NotNormal(format!(
                 "the controller is still in safety mode {safety:?}: unlock the protective stop (pendant or \
                  dashboard `unlock protective stop`) or reset the safety system first"
-            ));
+            )));
         }
         if robot != RobotMode::Running {
-            return Err(format!("the arm is in robot mode {robot:?}: power it on and release the brakes first"));
+            return Err(RobotError::NotNormal(format!(
+                "the arm is in robot mode {robot:?}: power it on and release the brakes first"
+            )));
         }
         if client.runtime_state() == RuntimeState::Playing && client.freedrive() {
-            return Err("freedrive is on: end it first".into());
+            return Err(RobotError::NotNormal("freedrive is on: end it first".into()));
         }
         drop(guard);
         let cleared = self.fault.lock().expect("fault latch").take();

@@ -38,7 +38,7 @@ fn viewpoint_from(v: &pb::Viewpoint, path: &str) -> Result<Viewpoint, TeachError
     })
 }
 
-fn viewpoint_to(v: &Viewpoint) -> pb::Viewpoint {
+pub fn viewpoint_to(v: &Viewpoint) -> pb::Viewpoint {
     pb::Viewpoint {
         name: v.name.clone(),
         tcp_pose: Some(pose(&v.tcp_pose)),
@@ -94,6 +94,33 @@ pub fn recipe_from(r: &pb::Recipe, path: &str) -> Result<Recipe, TeachError> {
     })
 }
 
+pub fn calibration_to(c: &CameraCalibration) -> pb::CameraCalibration {
+    pb::CameraCalibration {
+        k: c.k.to_vec(),
+        u0: c.u0,
+        v0: c.v0,
+        rms_residual_px: c.rms_residual_px,
+        max_residual_px: c.max_residual_px,
+        condition: c.condition,
+        samples: c.samples,
+        method: c.method.clone(),
+        calibrated_at: Some(timestamp(c.calibrated_at_ms)),
+        camera_in_flange: c.camera_in_flange.as_ref().map(pose),
+    }
+}
+
+pub fn reference_to(p: &ReferencePose) -> pb::ReferencePose {
+    pb::ReferencePose {
+        u: p.u,
+        v: p.v,
+        theta_deg: p.theta_deg,
+        score: p.score,
+        image_sha256: p.image_sha256.clone(),
+        model_id: p.model_id.clone(),
+        measured_at: Some(timestamp(p.measured_at_ms)),
+    }
+}
+
 pub fn recipe_to(r: &Recipe) -> pb::Recipe {
     pb::Recipe {
         object: r.object.clone(),
@@ -103,28 +130,9 @@ pub fn recipe_to(r: &Recipe) -> pb::Recipe {
             .window
             .as_ref()
             .map(|w| pb::PlatformWindow { max_offset_m: w.max_offset_m, max_angle_deg: w.max_angle_deg }),
-        calibration: r.calibration.as_ref().map(|c| pb::CameraCalibration {
-            k: c.k.to_vec(),
-            u0: c.u0,
-            v0: c.v0,
-            rms_residual_px: c.rms_residual_px,
-            max_residual_px: c.max_residual_px,
-            condition: c.condition,
-            samples: c.samples,
-            method: c.method.clone(),
-            calibrated_at: Some(timestamp(c.calibrated_at_ms)),
-            camera_in_flange: c.camera_in_flange.as_ref().map(pose),
-        }),
+        calibration: r.calibration.as_ref().map(calibration_to),
         measurement: r.measurement.as_ref().map(viewpoint_to),
-        reference: r.reference.as_ref().map(|p| pb::ReferencePose {
-            u: p.u,
-            v: p.v,
-            theta_deg: p.theta_deg,
-            score: p.score,
-            image_sha256: p.image_sha256.clone(),
-            model_id: p.model_id.clone(),
-            measured_at: Some(timestamp(p.measured_at_ms)),
-        }),
+        reference: r.reference.as_ref().map(reference_to),
         viewpoints: r.viewpoints.iter().map(viewpoint_to).collect(),
     }
 }
