@@ -98,6 +98,47 @@ impl Database {
         }
     }
 
+    /// Creates the versioned thing `name` in `parents` at revision 1, inside `tx`;
+    /// false when it exists already.
+    pub(crate) async fn create_versioned(
+        &self,
+        tx: &mut sqlx::Transaction<'_, sqlx::Any>,
+        parents: &str,
+        name: &str,
+        now_ms: i64,
+    ) -> Result<bool, sqlx::Error> {
+        let created = sqlx::query(&self.sql(&format!(
+            "INSERT INTO {parents} (name, latest_revision, created_at_ms) VALUES ($1, 1, $2) \
+             ON CONFLICT (name) DO NOTHING"
+        )))
+        .bind(name)
+        .bind(now_ms)
+        .execute(&mut **tx)
+        .await?;
+        Ok(created.rows_affected() == 1)
+    }
+
+    /// Moves `name`'s latest revision in `parents` from `expected` to the next,
+    /// inside `tx`; false when the latest is no longer `expected`. It is the
+    /// transaction's first statement (it writes, so SQLite takes its lock here): a
+    /// change lands only on the revision it was made on.
+    pub(crate) async fn advance_revision(
+        &self,
+        tx: &mut sqlx::Transaction<'_, sqlx::Any>,
+        parents: &str,
+        name: &str,
+        expected: u32,
+    ) -> Result<bool, sqlx::Error> {
+        let moved = sqlx::query(&self.sql(&format!(
+            "UPDATE {parents} SET latest_revision = latest_revision + 1 WHERE name = $1 AND latest_revision = $2"
+        )))
+        .bind(name)
+        .bind(expected as i64)
+        .execute(&mut **tx)
+        .await?;
+        Ok(moved.rows_affected() == 1)
+    }
+
     /// Closes every connection (waits for those in use).
     pub async fn close(&self) {
         self.pool.close().await

@@ -68,16 +68,8 @@ impl DatasetStore for Database {
         let sql_error = |e| StoreError::from_sqlx("creating a data set", e);
         let now = now_ms();
         let mut tx = self.pool().begin().await.map_err(sql_error)?;
-        let created = sqlx::query(&self.sql(
-            "INSERT INTO datasets (name, latest_revision, created_at_ms) VALUES ($1, 1, $2) \
-             ON CONFLICT (name) DO NOTHING",
-        ))
-        .bind(name)
-        .bind(now)
-        .execute(&mut *tx)
-        .await
-        .map_err(sql_error)?;
-        if created.rows_affected() == 0 {
+        let created = self.create_versioned(&mut tx, "datasets", name, now).await.map_err(sql_error)?;
+        if !created {
             return Err(StoreError::AlreadyExists {
                 kind: "data set",
                 name: name.into(),
@@ -121,18 +113,8 @@ impl DatasetStore for Database {
     async fn add_revision(&self, new: NewRevision) -> Result<DatasetRevision, StoreError> {
         let sql_error = |e| StoreError::from_sqlx("adding a data set revision", e);
         let mut tx = self.pool().begin().await.map_err(sql_error)?;
-        // Compare and set in the first statement (it writes, so SQLite takes its lock
-        // here): the change lands only on the revision it was made on.
-        let moved =
-            sqlx::query(&self.sql(
-                "UPDATE datasets SET latest_revision = latest_revision + 1 WHERE name = $1 AND latest_revision = $2",
-            ))
-            .bind(&new.dataset)
-            .bind(new.parent as i64)
-            .execute(&mut *tx)
-            .await
-            .map_err(sql_error)?;
-        if moved.rows_affected() == 0 {
+        let moved = self.advance_revision(&mut tx, "datasets", &new.dataset, new.parent).await.map_err(sql_error)?;
+        if !moved {
             drop(tx);
             let latest = self.revision(&new.dataset, None).await?;
             return Err(StoreError::Conflict(format!(

@@ -74,16 +74,8 @@ impl RecipeStore for Database {
         let sql_error = |e| StoreError::from_sqlx("creating a recipe", e);
         let now = now_ms();
         let mut tx = self.pool().begin().await.map_err(sql_error)?;
-        let created = sqlx::query(&self.sql(
-            "INSERT INTO recipes (name, latest_revision, created_at_ms) VALUES ($1, 1, $2) \
-             ON CONFLICT (name) DO NOTHING",
-        ))
-        .bind(name)
-        .bind(now)
-        .execute(&mut *tx)
-        .await
-        .map_err(sql_error)?;
-        if created.rows_affected() == 0 {
+        let created = self.create_versioned(&mut tx, "recipes", name, now).await.map_err(sql_error)?;
+        if !created {
             return Err(StoreError::AlreadyExists {
                 kind: "recipe",
                 name: name.into(),
@@ -148,18 +140,8 @@ impl RecipeStore for Database {
         recipe.validate()?;
         let sql_error = |e| StoreError::from_sqlx("updating a recipe", e);
         let mut tx = self.pool().begin().await.map_err(sql_error)?;
-        // Compare and set in the first statement (it writes, so SQLite takes its lock
-        // here): the change lands only on the revision it was made on.
-        let moved =
-            sqlx::query(&self.sql(
-                "UPDATE recipes SET latest_revision = latest_revision + 1 WHERE name = $1 AND latest_revision = $2",
-            ))
-            .bind(name)
-            .bind(expected as i64)
-            .execute(&mut *tx)
-            .await
-            .map_err(sql_error)?;
-        if moved.rows_affected() == 0 {
+        let moved = self.advance_revision(&mut tx, "recipes", name, expected).await.map_err(sql_error)?;
+        if !moved {
             drop(tx);
             let latest = self.recipe(name, None).await?;
             return Err(StoreError::Conflict(format!(
