@@ -69,6 +69,23 @@ impl MotionOrchestrator for OrchestratorApi {
     }
 
     #[tracing::instrument(skip_all, fields(recipe = %request.get_ref().recipe))]
+    async fn capture_at_measurement_pose(
+        &self,
+        request: Request<pb::CaptureAtMeasurementPoseRequest>,
+    ) -> Result<Response<pb::CaptureAtMeasurementPoseResponse>, Status> {
+        let r = request.into_inner();
+        required(&r.recipe, "recipe")?;
+        let (capture, reached) = crate::capture::at_p0(&self.cell, &r.recipe).await?;
+        let image = pb::Image {
+            data: capture.png,
+            encoding: pb::ImageEncoding::Png as i32,
+            width: capture.width,
+            height: capture.height,
+        };
+        Ok(Response::new(pb::CaptureAtMeasurementPoseResponse { image: Some(image), tcp_pose: Some(pose(&reached.0)) }))
+    }
+
+    #[tracing::instrument(skip_all, fields(recipe = %request.get_ref().recipe))]
     async fn begin_teach(
         &self,
         request: Request<pb::BeginTeachRequest>,

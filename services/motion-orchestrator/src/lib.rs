@@ -10,6 +10,7 @@
 //! arm ([`robot`]) latches every fault: nothing moves until ClearFault.
 
 pub mod calibrate;
+pub mod capture;
 pub mod cell;
 pub mod clients;
 pub mod config;
