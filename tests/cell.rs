@@ -5,10 +5,14 @@
 //! viewpoint within 2 mm and 1° of the taught pose relative to the object, its
 //! image matching the teach-time image on the object's region), then what must
 //! not move the arm (a placement outside the window, no object, a placement
-//! whose adapted viewpoints the arm cannot reach in the taught configuration), a
+//! that puts an adapted viewpoint out of the arm's reach), a
 //! teach-store crash mid-run, a protective stop mid-run, and one recipe taught
 //! and inspected with the real grpcurl alone. One cell for all of it: training
 //! is the expensive part.
+//!
+//! The processes are the workspace's binaries in cargo's target folder, which
+//! `cargo test --workspace` builds; alone, build them first (`cargo build
+//! --workspace --bins`). Their logs stay in target/tmp/pr3-e2e-cell/logs.
 
 use pr3_cell::report::{MAX_ANGLE_DEG, MAX_POSITION_MM, MIN_NCC};
 use pr3_cell::scenario::{describe, taught_viewpoints, within_window};
@@ -68,11 +72,16 @@ where
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn the_taught_cell_revisits_every_viewpoint_relative_to_the_moved_object() {
-    let state = tempfile::tempdir().unwrap();
+    // In cargo's folder for test files, kept after the test (its logs tell what
+    // happened), replaced by the next run.
+    let state = Path::new(env!("CARGO_TARGET_TMPDIR")).join("pr3-e2e-cell");
+    if state.exists() {
+        std::fs::remove_dir_all(&state).unwrap();
+    }
     let sample = repo().join("data/duck");
     let options = StackOptions {
         bin_dir: bin_dir(),
-        state_dir: state.path().to_owned(),
+        state_dir: state.clone(),
         scene: sample.clone(),
         robot_host: "127.0.0.61".into(),
         orchestrator_args: vec![
@@ -131,6 +140,17 @@ async fn the_taught_cell_revisits_every_viewpoint_relative_to_the_moved_object()
     }
     let taught = story.taught.clone();
 
+    // --- One inspection is one trace: the orchestrator's record names it, and the
+    // pose service and the teach store served their calls of the run in it.
+    let trace_id = &story.inspections[0].run.trace_id;
+    assert!(trace_id.len() == 32 && trace_id.chars().all(|c| c.is_ascii_hexdigit()), "trace id {trace_id:?}");
+    for service in [&cell.stack.pose, &cell.stack.teach_store] {
+        let log = std::fs::read_to_string(service.log()).unwrap();
+        assert!(log.contains(&format!("trace_id={trace_id}")), "{} never saw trace {trace_id}", service.name);
+    }
+    let traces: std::collections::HashSet<_> = story.inspections.iter().map(|i| i.run.trace_id.clone()).collect();
+    assert_eq!(traces.len(), story.inspections.len(), "every run has a trace of its own");
+
     // --- Outside the window, and no object: refused at P0, nothing else moves.
     let outside = pb::ObjectPlacement { x_m: taught.object.x_m + 0.065, ..taught.object.clone() };
     cell.place(&outside).await.unwrap();
@@ -145,32 +165,35 @@ async fn the_taught_cell_revisits_every_viewpoint_relative_to_the_moved_object()
     assert!(run.visits.is_empty(), "{run:?}");
     assert_still_at_p0(&cell, "no object").await;
 
-    // --- The object turned round (a window that allows it): the adapted viewpoints
-    // need the wrist turned far from its taught configuration. The dry run and
-    // the run both refuse, naming the viewpoint; nothing moves.
-    let latest =
-        cell.teach.clone().get_recipe(pb::GetRecipeRequest { name: "duck".into(), revision: 0 }).await.unwrap();
-    let latest = latest.into_inner().revision.unwrap();
-    let wide = pb::UpdateRecipeRequest {
-        name: "duck".into(),
-        expected_revision: latest.revision,
-        recipe: Some(pb::Recipe {
-            window: Some(pb::PlatformWindow { max_angle_deg: 180.0, ..window }),
-            ..Default::default()
-        }),
-        update_mask: Some(prost_types::FieldMask { paths: vec!["window".into()] }),
-        change: "any angle".into(),
+    // --- A second recipe whose one viewpoint is near the edge of the arm's reach
+    // (taught with the object where it was): the object placed 7 cm further from
+    // the base, inside that recipe's window, puts the adapted viewpoint out of
+    // reach. The dry run and the run both refuse, naming it; nothing moves.
+    let first = cell.teach.clone().get_recipe(pb::GetRecipeRequest { name: "duck".into(), revision: 0 }).await.unwrap();
+    let first = first.into_inner().revision.unwrap().recipe.unwrap();
+    let reach = pb::Recipe {
+        window: Some(pb::PlatformWindow { max_offset_m: 0.10, max_angle_deg: 60.0 }),
+        viewpoints: Vec::new(),
+        reference: None,
+        ..first
     };
-    cell.teach.clone().update_recipe(wide).await.unwrap();
-    let turned = pb::ObjectPlacement { yaw_deg: taught.object.yaw_deg + 170.0, ..taught.object.clone() };
-    cell.place(&turned).await.unwrap();
-    let dry = pb::DryRunInspectionRequest { recipe: "duck".into(), revision: 0, assumed_pose: None };
+    let create = pb::CreateRecipeRequest { name: "duck-reach".into(), recipe: Some(reach), change: String::new() };
+    cell.teach.clone().create_recipe(create).await.unwrap();
+    cell.place(&taught.object).await.unwrap();
+    let edge = TcpPose([0.0, -0.86, -0.10, std::f64::consts::PI, 0.0, 0.0]);
+    cell.teach("duck-reach", &[("reach-edge".into(), edge)]).await.unwrap();
+    let further = pb::ObjectPlacement { y_m: taught.object.y_m - 0.07, ..taught.object.clone() };
+    cell.place(&further).await.unwrap();
+    // The dry run measures where the arm is: at P0.
+    cell.capture_at_p0("duck-reach").await.unwrap();
+    let dry = pb::DryRunInspectionRequest { recipe: "duck-reach".into(), revision: 0, assumed_pose: None };
     let dry = cell.orchestrator.clone().dry_run_inspection(dry).await.unwrap().into_inner();
-    assert!(!dry.would_move && dry.refusal.contains("viewpoint \""), "{dry:?}");
-    let run = inspect_with(&cell, "duck", |_| async {}).await;
+    assert!(!dry.would_move && dry.refusal.contains("viewpoint \"reach-edge\""), "{dry:?}");
+    let run = inspect_with(&cell, "duck-reach", |_| async {}).await;
     assert_eq!(run.state, pb::RunState::Refused as i32, "{} {}", state_name(&run), run.error);
-    assert!(run.error.contains("viewpoint \"") && run.visits.is_empty(), "{}", run.error);
-    assert_still_at_p0(&cell, "unreachable viewpoints").await;
+    assert!(run.error.contains("viewpoint \"reach-edge\"") && run.visits.is_empty(), "{}", run.error);
+    assert_still_at_p0(&cell, "an unreachable viewpoint").await;
+    eprintln!("refused: {}", run.error);
 
     // --- The teach store crashes and comes back while a run is under way: the run
     // ends as it would have, and the recipe's history and images are all there.

@@ -56,7 +56,9 @@ impl Process {
         let file = File::options().create(true).append(true).open(&log).with_context(|| log.display().to_string())?;
         let mut child = Command::new(binary)
             .args(args)
-            .env("PR3_LOG", "info")
+            // Per-call lines of the pose service and the teach store (with the
+            // call's trace id) besides everything at INFO.
+            .env("PR3_LOG", "info,pose_service=debug,teach_store=debug")
             .stdout(Stdio::piped())
             .stderr(file.try_clone()?)
             .spawn()

@@ -9,6 +9,7 @@
 //!   whose caller has given up is dropped;
 //! - [`status`]: statuses with `google.rpc` details (BadRequest field violations,
 //!   ResourceInfo, PreconditionFailure), and INTERNAL with an opaque message;
+//! - [`trace`]: W3C trace context passed on by clients and taken up by servers;
 //! - [`shutdown_signal`] and [`init_tracing`] for the binaries.
 
 pub mod args;
@@ -17,6 +18,7 @@ pub mod server;
 pub mod status;
 mod telemetry;
 pub mod time;
+pub mod trace;
 
 pub use args::{GrpcServerArgs, ServerLimits};
 pub use deadline::Deadline;

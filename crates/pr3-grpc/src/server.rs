@@ -85,7 +85,8 @@ impl GrpcServer {
     /// resolves; then reports
     /// NOT_SERVING, stops accepting and lets calls in progress finish.
     ///
-    /// Every call runs in its own tracing span (`grpc` with the method's path),
+    /// Every call runs in its own tracing span (`grpc` with the method's path and
+    /// the trace id; a child of the caller's span when it sent a `traceparent`),
     /// under a deadline ([`crate::Deadline`]), and counts against
     /// `limits.max_concurrent_requests` over all connections; beyond it a call is
     /// answered RESOURCE_EXHAUSTED at once (load shedding, not queueing: a queue
@@ -122,7 +123,16 @@ impl GrpcServer {
         // No Nagle: a small reply would otherwise wait for the client's delayed ACK (40 ms).
         let incoming = TcpIncoming::from(listener).with_nodelay(Some(true));
         tonic::transport::Server::builder()
-            .trace_fn(|request| tracing::info_span!("grpc", method = %request.uri().path()))
+            .trace_fn(|request| {
+                // The caller's W3C trace context, if it sent one, is the call's parent.
+                let span =
+                    tracing::info_span!("grpc", method = %request.uri().path(), trace_id = tracing::field::Empty);
+                crate::trace::extract(request.headers(), &span);
+                if let Some(id) = span.in_scope(crate::trace::current_trace_id) {
+                    span.record("trace_id", tracing::field::display(id));
+                }
+                span
+            })
             .layer(LoadShedLayer::new())
             .layer(GlobalConcurrencyLimitLayer::new(limits.max_concurrent_requests))
             .layer(DeadlineLayer::new(limits.request_timeout))

@@ -84,6 +84,8 @@ impl Clients {
     fn request<T>(&self, message: T) -> tonic::Request<T> {
         let mut request = tonic::Request::new(message);
         request.set_timeout(self.timeout);
+        // One inspection is one trace: the pose service and the teach store join it.
+        pr3_grpc::trace::inject(request.metadata_mut());
         request
     }
 

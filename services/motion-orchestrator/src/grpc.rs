@@ -13,6 +13,7 @@ use std::sync::Arc;
 use std::time::Duration;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status};
+use tracing::Instrument;
 
 pub struct OrchestratorApi {
     pub cell: Arc<Cell>,
@@ -166,13 +167,18 @@ impl MotionOrchestrator for OrchestratorApi {
         let recipe = self.cell.clients.recipe(&r.recipe, r.revision).await.map_err(OrchestratorError::from)?;
         let (sender, receiver) = tokio::sync::mpsc::channel(64);
         let cell = Arc::clone(&self.cell);
-        // The run goes on if the caller goes away: it is recorded either way.
-        tokio::spawn(async move {
-            let events = Events::new(sender.clone());
-            if let Err(e) = inspect::run(&cell, recipe, events).await {
-                let _ = sender.send(Err(Status::from(e))).await;
+        // The run goes on if the caller goes away: it is recorded either way. Its
+        // span is this call's child, so the whole run is the call's trace.
+        let span = tracing::info_span!("inspection", recipe = %recipe.name, revision = recipe.revision);
+        tokio::spawn(
+            async move {
+                let events = Events::new(sender.clone());
+                if let Err(e) = inspect::run(&cell, recipe, events).await {
+                    let _ = sender.send(Err(Status::from(e))).await;
+                }
             }
-        });
+            .instrument(span),
+        );
         Ok(Response::new(ReceiverStream::new(receiver)))
     }
 

@@ -107,7 +107,7 @@ async fn judge_and_plan(
 pub async fn run(cell: &Cell, recipe: RecipeRevision, mut events: Events) -> Result<RunRecord, OrchestratorError> {
     cell.robot.ensure_no_fault()?;
     let activity = cell.begin(format!("inspection of {}@{}", recipe.name, recipe.revision))?;
-    let mut doc = RunDoc::default();
+    let mut doc = RunDoc { trace_id: pr3_grpc::trace::current_trace_id().unwrap_or_default(), ..RunDoc::default() };
     let started = cell
         .db
         .start_run(NewRun {

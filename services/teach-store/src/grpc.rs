@@ -79,6 +79,7 @@ impl TeachStore for TeachApi {
         let request = request.into_inner();
         let revision = (request.revision != 0).then_some(request.revision);
         let found = self.db.recipe(&request.name, revision).await.map_err(TeachError::Store)?;
+        tracing::debug!(recipe = %found.name, revision = found.revision, "recipe read");
         Ok(Response::new(pb::GetRecipeResponse { revision: Some(convert::revision_to(&found)) }))
     }
 
