@@ -121,6 +121,17 @@ pub fn markdown(story: &Story, command: &str) -> String {
     let succeeded = story.inspections.iter().filter(|i| i.run.state == pb::RunState::Succeeded as i32).count();
     let _ = writeln!(md, "\n{succeeded} of {} runs SUCCEEDED. Over {n} visited viewpoints, the camera's pose relative to the object against the taught one: position mean {pm:.3} mm, worst {pw:.3} mm; angle mean {am:.3}°, worst {aw:.3}°; NCC with the teach-time image on the object's region mean {nm:.3}, least {:.3}. Within {MAX_POSITION_MM} mm, {MAX_ANGLE_DEG}° and NCC ≥ {MIN_NCC}: {within} of {n}.",
         story.inspections.len(), if n == 0 { 0.0 } else { nmin });
+    let _ = writeln!(md, "\n| viewpoint | position mean / worst (mm) | angle mean / worst (°) | NCC least | capture mean (ms) | move mean (s) |\n|---|---|---|---|---|---|");
+    for n in &names {
+        let of: Vec<_> = scores.iter().filter(|s| s.name == *n).collect();
+        let visits: Vec<_> = story.inspections.iter().flat_map(|i| &i.run.visits).filter(|v| v.name == *n).collect();
+        let (p, pw, _) = mean_worst(of.iter().map(|s| s.position_mm));
+        let (a, aw, _) = mean_worst(of.iter().map(|s| s.angle_deg));
+        let least = of.iter().map(|s| s.ncc).fold(f64::INFINITY, f64::min);
+        let (capture, _, _) = mean_worst(visits.iter().map(|v| seconds(v.capture_time.as_ref()) * 1e3));
+        let (moving, _, _) = mean_worst(visits.iter().map(|v| seconds(v.move_time.as_ref())));
+        let _ = writeln!(md, "| {n} | {p:.3} / {pw:.3} | {a:.3} / {aw:.3} | {least:.3} | {capture:.0} | {moving:.2} |");
+    }
     let (om, ow, _) = mean_worst(story.inspections.iter().map(|i| seconds(i.run.overhead.as_ref()) * 1e3));
     let (wm, _, _) = mean_worst(story.inspections.iter().map(|i| i.wall_s));
     let _ = writeln!(md, "\nCycle time outside robot motion (capture, pose, plan, checks, records), per run: mean {om:.0} ms, worst {ow:.0} ms; a whole run {wm:.1} s on average, motion included.");

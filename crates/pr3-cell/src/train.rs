@@ -126,15 +126,11 @@ impl Cell {
             let p = update.progress.clone().unwrap_or_default();
             if p.stage != stage || said.elapsed().as_secs_f64() >= every {
                 let eta = if p.eta_s > 0.0 { format!(", about {:.0} s left", p.eta_s) } else { String::new() };
+                let named = if p.stage.is_empty() { "queued" } else { &p.stage };
+                let loss = if p.step == 0 { String::new() } else { format!(", loss {:.4}", p.mean_loss) };
                 self.say(&format!(
-                    "  {}: epoch {}/{}, step {}/{}, loss {:.4}, {:.0} s{eta}",
-                    if p.stage.is_empty() { "queued" } else { &p.stage },
-                    p.epoch,
-                    p.epochs,
-                    p.step,
-                    p.steps,
-                    p.mean_loss,
-                    p.elapsed_s
+                    "  {named}: epoch {}/{}, step {}/{}{loss}, {:.0} s{eta}",
+                    p.epoch, p.epochs, p.step, p.steps, p.elapsed_s
                 ));
                 said = Instant::now();
                 stage = p.stage.clone();

@@ -51,6 +51,12 @@ fn object_pose(text: &str) -> Result<ObjectPose, String> {
     }
 }
 
+/// `[a, b, ...]` with 6 decimals, as JSON (and a recipe's fields) take them.
+fn json_numbers(values: &[f64]) -> String {
+    let parts: Vec<String> = values.iter().map(|v| format!("{v:.6}")).collect();
+    format!("[{}]", parts.join(", "))
+}
+
 #[tokio::main]
 async fn main() -> std::process::ExitCode {
     let args = Args::parse();
@@ -115,6 +121,21 @@ async fn run(args: Args) -> Result<(), String> {
         sim.dashboard_addr(),
         script.join(", ")
     );
+    if let Some(scene) = &sim.scene {
+        // A recipe's measurement viewpoint needs its TCP pose and the joints of the
+        // arm's configuration there; an integrator with grpcurl alone has no pendant
+        // to jog the simulated arm and read them off, so they are printed here.
+        let p0 = scene.lock().expect("scene lock").geometry().nominal_tcp;
+        let here = sim.state.lock().expect("controller state").actual_q;
+        match ur_kinematics::UR5E.inverse_nearest(&p0.to_isometry(), &here) {
+            Ok(q) => eprintln!(
+                "ur-sim: the scene's measurement viewpoint P0: TCP pose {}, joints {}",
+                json_numbers(&p0.0),
+                json_numbers(&q)
+            ),
+            Err(e) => eprintln!("ur-sim: the scene's measurement viewpoint {:?} is out of reach: {e}", p0.0),
+        }
+    }
     let _ = tokio::signal::ctrl_c().await;
     Ok(())
 }
