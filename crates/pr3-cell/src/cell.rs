@@ -303,3 +303,26 @@ pub fn proto_value(value: &serde_json::Value) -> prost_types::Value {
 pub fn proto_struct(map: &serde_json::Map<String, serde_json::Value>) -> prost_types::Struct {
     prost_types::Struct { fields: map.iter().map(|(k, v)| (k.clone(), proto_value(v))).collect() }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use prost_types::value::Kind;
+
+    #[test]
+    fn facts_keep_their_structure_as_a_protobuf_struct() {
+        let facts = serde_json::json!({"name": "duck", "symmetry_order": 1, "camera": {"fx": 2400.0},
+            "keypoints": [{"name": "beak_tip", "object_frame_m": [0.04, 0.0, 0.06]}], "flat": true, "none": null});
+        let s = proto_struct(facts.as_object().unwrap());
+        assert_eq!(s.fields["name"].kind, Some(Kind::StringValue("duck".into())));
+        assert_eq!(s.fields["symmetry_order"].kind, Some(Kind::NumberValue(1.0)));
+        assert_eq!(s.fields["flat"].kind, Some(Kind::BoolValue(true)));
+        assert_eq!(s.fields["none"].kind, Some(Kind::NullValue(0)));
+        let Some(Kind::StructValue(camera)) = &s.fields["camera"].kind else { panic!("{s:?}") };
+        assert_eq!(camera.fields["fx"].kind, Some(Kind::NumberValue(2400.0)));
+        let Some(Kind::ListValue(points)) = &s.fields["keypoints"].kind else { panic!("{s:?}") };
+        let Some(Kind::StructValue(first)) = &points.values[0].kind else { panic!("{points:?}") };
+        let Some(Kind::ListValue(xyz)) = &first.fields["object_frame_m"].kind else { panic!("{first:?}") };
+        assert_eq!(xyz.values.len(), 3);
+    }
+}

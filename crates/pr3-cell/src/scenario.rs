@@ -263,3 +263,23 @@ impl Cell {
         Ok(Story { job, training_s, calibration, taught, reference_png, teach_pngs, inspections, steps })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn placements_stay_inside_their_share_of_the_window() {
+        let reference = pb::ObjectPlacement { x_m: 0.005, y_m: -0.387, yaw_deg: 20.0 };
+        let window = pb::PlatformWindow { max_offset_m: 0.05, max_angle_deg: 60.0 };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let (mut farthest, mut widest) = (0.0f64, 0.0f64);
+        for _ in 0..2000 {
+            let p = within_window(&reference, &window, 0.8, &mut rng);
+            farthest = farthest.max((p.x_m - reference.x_m).hypot(p.y_m - reference.y_m));
+            widest = widest.max((p.yaw_deg - reference.yaw_deg).abs());
+        }
+        assert!(farthest <= 0.04 && farthest > 0.039, "{farthest}");
+        assert!(widest <= 48.0 && widest > 47.5, "{widest}");
+    }
+}

@@ -117,3 +117,52 @@ pub fn ncc(a_png: &[u8], b_png: &[u8], mask: &GrayImage) -> Result<f64> {
 pub fn rgb(png: &[u8]) -> Result<RgbImage> {
     Ok(image::load_from_memory(png).context("an undecodable capture")?.to_rgb8())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use image::Luma;
+
+    fn png(image: &GrayImage) -> Vec<u8> {
+        let mut bytes = Vec::new();
+        image.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png).unwrap();
+        bytes
+    }
+
+    #[test]
+    fn a_camera_carried_with_the_object_keeps_its_relative_pose() {
+        let object = pb::ObjectPlacement { x_m: 0.01, y_m: -0.39, yaw_deg: 20.0 };
+        let tcp = TcpPose([0.05, -0.42, 0.2, 3.0, 0.3, 0.1]);
+        // Turn the object by 35° about a point and translate it; the TCP the same.
+        let motion = Isometry3::from_parts(
+            Translation3::new(0.02, -0.01, 0.0),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 35f64.to_radians()),
+        );
+        let moved_frame = motion * object_frame(&object);
+        let (_, _, yaw) = moved_frame.rotation.euler_angles();
+        let moved = pb::ObjectPlacement {
+            x_m: moved_frame.translation.x,
+            y_m: moved_frame.translation.y,
+            yaw_deg: yaw.to_degrees(),
+        };
+        let carried = TcpPose::from_isometry(&(motion * tcp.to_isometry()));
+        let (position, angle) = difference(&relative(&moved, &carried), &relative(&object, &tcp));
+        assert!(position < 1e-12 && angle < 1e-9, "{position} m, {angle}°");
+        // Left where it was, the camera is off by the motion.
+        let (position, angle) = difference(&relative(&moved, &tcp), &relative(&object, &tcp));
+        assert!(position > 0.01 && (angle - 35.0).abs() < 1e-9, "{position} m, {angle}°");
+    }
+
+    #[test]
+    fn ncc_is_one_for_the_same_pattern_under_another_light_and_minus_one_for_its_negative() {
+        let pattern = GrayImage::from_fn(64, 48, |x, y| Luma([((x * 7 + y * 13) % 200) as u8]));
+        let brighter = GrayImage::from_fn(64, 48, |x, y| Luma([pattern.get_pixel(x, y).0[0] / 2 + 40]));
+        let negative = GrayImage::from_fn(64, 48, |x, y| Luma([255 - pattern.get_pixel(x, y).0[0]]));
+        let mask = GrayImage::from_fn(64, 48, |x, _| Luma([if x < 32 { 255 } else { 0 }]));
+        assert!((ncc(&png(&pattern), &png(&brighter), &mask).unwrap() - 1.0).abs() < 0.01);
+        assert!((ncc(&png(&pattern), &png(&negative), &mask).unwrap() + 1.0).abs() < 1e-9);
+        let tiny = GrayImage::from_fn(64, 48, |x, y| Luma([if x == 0 && y < 10 { 255 } else { 0 }]));
+        let error = ncc(&png(&pattern), &png(&pattern), &tiny).unwrap_err().to_string();
+        assert!(error.contains("covers only 10 pixels"), "{error}");
+    }
+}
