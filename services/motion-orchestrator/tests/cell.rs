@@ -2,8 +2,9 @@
 //! simulator with its camera and scene (RTDE, script port, the real control
 //! program interpreted), the real teach store, and a pose service that answers
 //! the scene's ground truth instead of a network's estimate, so that what is
-//! tested here is the motion: calibration, teaching by hand-guiding, adapted
-//! viewpoints, the checks before motion, faults. (The cell with a trained network
+//! tested here is the motion: calibration, teaching by hand-guiding (and a commit
+//! over a recipe changed meanwhile: ABORTED), adapted viewpoints, the checks
+//! before motion, faults. (The cell with a trained network
 //! is the top-level end-to-end test.)
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -376,6 +377,49 @@ async fn a_protective_stop_mid_run_fails_it_and_nothing_moves_until_clear_fault(
     // Wide window, so that a dry run can ask for a placement the arm cannot serve.
     cell.create_recipe("duck", 1.0).await;
     cell.orchestrator.calibrate(pb::CalibrateRequest { recipe: "duck".into(), ..Default::default() }).await.unwrap();
+
+    // Someone changes the recipe while a teach session is open: CommitTeach is
+    // ABORTED and writes nothing; the session stays open until it is cancelled.
+    let begun = cell
+        .orchestrator
+        .begin_teach(pb::BeginTeachRequest { recipe: "duck".into(), p0_from_current_pose: false })
+        .await;
+    let stale = begun.unwrap().into_inner();
+    let (name, pose) = viewpoints().remove(0);
+    cell.hand_guide(&stale.session_id, name, pose).await;
+    let latest = |teach: &mut TeachStoreClient<Channel>| {
+        let mut teach = teach.clone();
+        async move {
+            let request = pb::GetRecipeRequest { name: "duck".into(), revision: 0 };
+            teach.get_recipe(request).await.unwrap().into_inner().revision.unwrap()
+        }
+    };
+    let before = latest(&mut cell.teach).await;
+    assert_eq!(before.revision, stale.base_revision);
+    let other = pb::UpdateRecipeRequest {
+        name: "duck".into(),
+        expected_revision: before.revision,
+        recipe: Some(pb::Recipe { min_score: 0.6, ..Default::default() }),
+        update_mask: Some(prost_types::FieldMask { paths: vec!["min_score".into()] }),
+        change: "stricter".into(),
+    };
+    cell.teach.update_recipe(other).await.unwrap();
+    let commit = pb::CommitTeachRequest { session_id: stale.session_id.clone(), change: String::new() };
+    let conflict = cell.orchestrator.commit_teach(commit).await.unwrap_err();
+    assert_eq!(conflict.code(), tonic::Code::Aborted, "{conflict:?}");
+    let after = latest(&mut cell.teach).await;
+    assert_eq!(
+        (after.revision, after.recipe.unwrap().viewpoints.len()),
+        (before.revision + 1, 0),
+        "nothing taught was written"
+    );
+    let again = cell
+        .orchestrator
+        .begin_teach(pb::BeginTeachRequest { recipe: "duck".into(), p0_from_current_pose: false })
+        .await;
+    assert_eq!(again.unwrap_err().code(), tonic::Code::FailedPrecondition, "the stale session is still open");
+    cell.orchestrator.cancel_teach(pb::CancelTeachRequest { session_id: stale.session_id }).await.unwrap();
+
     let begun = cell
         .orchestrator
         .begin_teach(pb::BeginTeachRequest { recipe: "duck".into(), p0_from_current_pose: false })
