@@ -4,7 +4,7 @@
 //! the scene's ground truth instead of a network's estimate, so that what is
 //! tested here is the motion: calibration, teaching by hand-guiding (and a commit
 //! over a recipe changed meanwhile: ABORTED), adapted viewpoints, the checks
-//! before motion, faults. (The cell with a trained network
+//! before motion, an operator's Stop, faults. (The cell with a trained network
 //! is the top-level end-to-end test.)
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -369,6 +369,40 @@ async fn calibrated_and_taught_the_cell_revisits_every_viewpoint_relative_to_the
     let p0 = SceneGeometry::default().nominal_tcp;
     let (d, _) = TcpPose(cell.sim.state.lock().unwrap().actual_tcp_pose).error_to(&p0);
     assert!(d < 1e-3, "the arm stayed at P0 ({d} m away)");
+
+    // An operator's Stop while the arm travels to a viewpoint: the arm decelerates,
+    // the run ends STOPPED (no fault to clear), and the next run goes through.
+    cell.place(ObjectPose { x: taught_object.x + 0.01, ..taught_object }).await;
+    let mut orchestrator = cell.orchestrator.clone();
+    let running = tokio::spawn(async move {
+        let request = pb::RunInspectionRequest { recipe: "duck".into(), revision: 0 };
+        let mut stream = orchestrator.run_inspection(request).await.unwrap().into_inner();
+        let mut last = None;
+        while let Some(event) = stream.message().await.unwrap() {
+            last = Some(event);
+        }
+        last
+    });
+    loop {
+        let moving = cell.sim.state.lock().unwrap().motion.is_some();
+        let visited = cell.orchestrator.list_runs(pb::ListRunsRequest::default()).await.unwrap().into_inner().runs;
+        if moving && visited.first().is_some_and(|r| r.state == pb::RunState::Running as i32 && !r.visits.is_empty()) {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(2)).await;
+    }
+    let stopped = cell.orchestrator.stop(pb::StopRequest {}).await.unwrap().into_inner();
+    assert!(!stopped.run_id.is_empty(), "Stop names the run it stopped");
+    let last = running.await.unwrap().unwrap();
+    let Some(pb::inspection_event::Event::Ended(run)) = last.event else { panic!("{last:?}") };
+    assert_eq!((run.state, run.id.as_str()), (pb::RunState::Stopped as i32, stopped.run_id.as_str()), "{}", run.error);
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let at = TcpPose(cell.sim.state.lock().unwrap().actual_tcp_pose);
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let (drift, _) = TcpPose(cell.sim.state.lock().unwrap().actual_tcp_pose).error_to(&at);
+    assert!(drift < 1e-9, "the arm stays where it stopped: {drift} m");
+    let (_, run) = cell.inspect("duck").await;
+    assert_eq!(run.state, pb::RunState::Succeeded as i32, "after a stop: {}", run.error);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
