@@ -253,6 +253,21 @@ impl Cell {
         (events, run)
     }
 
+    /// Starts an inspection in a task of its own (so that the test can act while it
+    /// runs); the task yields the run's last event.
+    fn start_inspection(&self, recipe: &str) -> tokio::task::JoinHandle<Option<pb::InspectionEvent>> {
+        let mut orchestrator = self.orchestrator.clone();
+        let request = pb::RunInspectionRequest { recipe: recipe.into(), revision: 0 };
+        tokio::spawn(async move {
+            let mut stream = orchestrator.run_inspection(request).await.unwrap().into_inner();
+            let mut last = None;
+            while let Some(event) = stream.message().await.unwrap() {
+                last = Some(event);
+            }
+            last
+        })
+    }
+
     async fn unlock_protective_stop(&self) {
         let address = format!("{}:29999", self.host);
         let mut client = ur_dashboard::DashboardClient::connect(&address, Duration::from_secs(2)).await.unwrap();
@@ -373,16 +388,7 @@ async fn calibrated_and_taught_the_cell_revisits_every_viewpoint_relative_to_the
     // An operator's Stop while the arm travels to a viewpoint: the arm decelerates,
     // the run ends STOPPED (no fault to clear), and the next run goes through.
     cell.place(ObjectPose { x: taught_object.x + 0.01, ..taught_object }).await;
-    let mut orchestrator = cell.orchestrator.clone();
-    let running = tokio::spawn(async move {
-        let request = pb::RunInspectionRequest { recipe: "duck".into(), revision: 0 };
-        let mut stream = orchestrator.run_inspection(request).await.unwrap().into_inner();
-        let mut last = None;
-        while let Some(event) = stream.message().await.unwrap() {
-            last = Some(event);
-        }
-        last
-    });
+    let running = cell.start_inspection("duck");
     loop {
         let moving = cell.sim.state.lock().unwrap().motion.is_some();
         let visited = cell.orchestrator.list_runs(pb::ListRunsRequest::default()).await.unwrap().into_inner().runs;
@@ -481,16 +487,7 @@ async fn a_protective_stop_mid_run_fails_it_and_nothing_moves_until_clear_fault(
     assert_eq!(before, after, "a dry run moves nothing");
 
     // A protective stop while the arm travels to the second viewpoint.
-    let mut orchestrator = cell.orchestrator.clone();
-    let running = tokio::spawn(async move {
-        let request = pb::RunInspectionRequest { recipe: "duck".into(), revision: 0 };
-        let mut stream = orchestrator.run_inspection(request).await.unwrap().into_inner();
-        let mut last = None;
-        while let Some(event) = stream.message().await.unwrap() {
-            last = Some(event);
-        }
-        last
-    });
+    let running = cell.start_inspection("duck");
     loop {
         let runs = cell.orchestrator.list_runs(pb::ListRunsRequest::default()).await.unwrap().into_inner().runs;
         if runs.first().is_some_and(|r| r.visits.len() == 1) {
