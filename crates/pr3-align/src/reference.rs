@@ -14,14 +14,18 @@
 //! moves across the view), and the cells are placed between the platform and the
 //! object's top.
 //!
-//! Where most of the view carries structure, its highest cell is taken to be the
-//! object's top (a mug: its rim is its top, and its structure). Where most of it is
-//! plain surface (a rubber duck's yellow crown), the top may well be among the
-//! cells that could not be fitted, and all that is known is that every fitted cell
-//! lies between the platform and the top: the offset is then the middle of the
-//! range that allows, the choice whose worst case is least wrong. The share that
-//! separates the two (half the cells) is set between the two objects measured
-//! (mug 65 %, duck 32 %); see bench/RESULTS.md.
+//! Where the fitted cells stand at nearly one height (their heights span under a
+//! quarter of the object's, platform to top), they are one textured face, and a
+//! face that a camera above sees whole is the object's top: a mug's rim, a block's
+//! upper face. Where they spread over more of the body (a rubber duck, a lumpy
+//! solid), its top is most likely a small part of it (a crown, a horn tip) that is
+//! plain or too small to fit, and all that is known is that every fitted cell lies
+//! between the platform and the top: the offset is then the middle of the range
+//! that allows, the choice whose worst case is least wrong. (Before issue #14 the
+//! share of cells fitted chose between the two; it put a lumpy solid's body at its
+//! top, 2.2 % of the distance from the image centre off, and a block's face at its
+//! middle, 0.8 % off; the spread puts all five dev objects within 0.2 %, see
+//! bench/RESULTS.md.)
 
 use crate::pyramid::{resized, Pyramid};
 use crate::template::{Template, TemplatePoint};
@@ -86,9 +90,10 @@ impl SceneHeights {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Anchor {
-    /// The highest cell at the object's top.
+    /// The fitted cells are one face: the highest at the object's top.
     Top,
-    /// The middle of the offsets that keep every cell between platform and top.
+    /// The fitted cells spread over the body: the middle of the offsets that keep
+    /// every cell between platform and top.
     Middle,
 }
 
@@ -118,8 +123,12 @@ const MIN_CELL_POINTS: usize = 24;
 /// The heights tried per cell: ±STEPS × STEP, relative to the template's model.
 const STEPS: i32 = 20;
 const STEP: f64 = 0.004;
-/// The share of cells that must be fitted for the highest to count as the top.
-const MIN_TOP_COVERAGE: f64 = 0.5;
+/// Fitted cells whose heights span less than this share of the object's height
+/// range (platform to top) are taken for one face, at the top. A quarter: on the
+/// dev objects' val splits the views that are one face span 4 % (mug) and 19 %
+/// (block), the spread ones 43-63 % (bench/RESULTS.md); a boundary read off five
+/// objects, not a law.
+const MAX_FACE_SPREAD: f64 = 0.25;
 /// A cell counts when its best mean correlation over the images reaches this and
 /// stands this far above its worst: a cell without structure has a flat curve.
 const MIN_PEAK: f64 = 0.5;
@@ -180,8 +189,8 @@ pub fn fit_reference_offset(
     let highest_cell = fitted.iter().copied().reduce(f64::max)?;
     let lowest_cell = fitted.iter().copied().reduce(f64::min)?;
     let (top_parallax, platform_parallax) = (heights.top_parallax(), heights.platform_parallax());
-    let coverage = fitted.len() as f64 / cells.len() as f64;
-    let (anchor, offset) = if coverage >= MIN_TOP_COVERAGE {
+    let spread = (highest_cell - lowest_cell) / (top_parallax - platform_parallax);
+    let (anchor, offset) = if spread < MAX_FACE_SPREAD {
         (Anchor::Top, top_parallax - highest_cell)
     } else {
         (Anchor::Middle, 0.5 * ((top_parallax - highest_cell) + (platform_parallax - lowest_cell)))

@@ -108,10 +108,10 @@ fn the_offset_anchors_a_structured_top_and_removes_the_outward_displacement() {
 }
 
 #[test]
-fn a_mostly_plain_view_puts_its_fitted_cells_midway_between_platform_and_top() {
-    // A plain disc with one small printed patch: the patch's cells can be fitted, the
-    // plain rest cannot, so nothing says whether the patch is the top; the offset
-    // puts the fitted cells in the middle of the range platform to top.
+fn a_flat_textured_patch_is_one_face_and_stands_at_the_top() {
+    // A plain disc with one small printed patch: only the patch's cells can be
+    // fitted, at one height: one face, which a camera above sees whole only as the
+    // object's top.
     let lift = 0.02;
     let patch = |a: f64, b: f64| {
         ((20.0..40.0).contains(&a) && b.abs() < 10.0)
@@ -128,11 +128,63 @@ fn a_mostly_plain_view_puts_its_fitted_cells_midway_between_platform_and_top() {
     let fitted = template.clone().with_parallax(parallax.model);
     let aligned: Vec<_> = parallax.aligned.iter().map(|&(i, pose)| (&views[i], pose)).collect();
     let fit = fit_reference_offset(&fitted, &aligned, &heights).expect("the patch's cells fitted");
-    assert_eq!(fit.anchor, Anchor::Middle, "too few cells fitted to find the top: {fit:?}");
-    assert!(fit.cells_used * 2 < fit.cells, "{fit:?}");
-    let (low, high) = (fit.platform_parallax - fit.lowest_cell, fit.top_parallax - fit.highest_cell);
-    assert!(low <= fit.offset && fit.offset <= high, "offset {:.4} outside [{low:.4}, {high:.4}]", fit.offset);
-    // The patch lies flat with the rest: its cells at 0, the offset midway.
-    let midway = 0.5 * (heights.top_parallax() + heights.platform_parallax());
-    assert!((fit.offset - midway).abs() < 0.004, "offset {:.4}, midway {midway:.4}: {fit:?}", fit.offset);
+    assert!(fit.cells_used * 2 < fit.cells, "the plain rest is not fitted: {fit:?}");
+    assert_eq!(fit.anchor, Anchor::Top, "one face: {fit:?}");
+    let at_top = heights.top_parallax() - fit.highest_cell;
+    assert!((fit.offset - at_top).abs() < 1e-12, "{fit:?}");
+}
+
+#[test]
+fn cells_spread_over_the_body_stand_midway_between_platform_and_top() {
+    // The textured surface is a ramp, 0.005 at its back to 0.035 at its front, under
+    // a top at 0.04 (a point the camera does not resolve): its cells span most of the
+    // object's height, so nothing says which of them is the top, and they are put in
+    // the middle of platform (0) to top, which is where the ramp's middle, 0.02, is.
+    let heights = SceneHeights { camera_m: 1.0, object_top_m: 0.04 / 1.04, reference_m: 0.0 };
+    let ramp = |a: f64| 0.02 + 0.015 * a / 50.0;
+    let annotated = ImagePose::new(CENTRE.0, CENTRE.1, 0.0);
+    let (image, mask) = render_ramp(annotated, ramp);
+    let cfg = AlignConfig::default();
+    let template = Template::new(&image, &mask, annotated, 1, &cfg).unwrap();
+    let views: Vec<RgbImage> = VIEWS.iter().map(|&(u, v, t)| render_ramp(ImagePose::new(u, v, t), ramp).0).collect();
+    let parallax = fit_parallax(&template, &views, &cfg, |_, _| {});
+    let fitted = template.clone().with_parallax(parallax.model);
+    let aligned: Vec<_> = parallax.aligned.iter().map(|&(i, pose)| (&views[i], pose)).collect();
+    let fit = fit_reference_offset(&fitted, &aligned, &heights).expect("cells fitted");
+    let spread = (fit.highest_cell - fit.lowest_cell) / (fit.top_parallax - fit.platform_parallax);
+    assert!(spread > 0.4, "the ramp's cells span much of the height: {spread:.2} ({fit:?})");
+    assert_eq!(fit.anchor, Anchor::Middle, "{fit:?}");
+    assert!((fit.offset - 0.02).abs() < 0.004, "offset {:.4}, the ramp's middle 0.02: {fit:?}", fit.offset);
+}
+
+/// [`render`]'s textured disc with its surface at parallax height `height(a)` (a:
+/// the object-frame forward coordinate): the point at object offset o is drawn at
+/// P + R·o + (P − c)·height, found per pixel by a few fixed-point steps.
+fn render_ramp(pose: ImagePose, height: impl Fn(f64) -> f64) -> (RgbImage, GrayImage) {
+    let (s, c) = pose.theta_deg.to_radians().sin_cos();
+    let e = (pose.u - CENTRE.0, pose.v - CENTRE.1);
+    let mut image = RgbImage::new(W, H);
+    let mut mask = GrayImage::new(W, H);
+    for y in 0..H {
+        for x in 0..W {
+            let (qu, qv) = (f64::from(x) + 0.5 - pose.u, f64::from(y) + 0.5 - pose.v);
+            let (mut a, mut b) = (0.0, 0.0);
+            for _ in 0..6 {
+                let h = height(a);
+                let (du, dv) = (qu - e.0 * h, qv - e.1 * h);
+                (a, b) = (c * du - s * dv, -(s * du + c * dv));
+            }
+            let mut value = [0.3, 0.35, 0.45];
+            if a.hypot(b) <= 50.0 {
+                value = [
+                    0.5 + 0.35 * (a / 6.0).sin() * (b / 9.0).cos(),
+                    0.5 + 0.35 * (b / 5.0 + a / 11.0).sin(),
+                    0.35 + 0.25 * ((a + 2.0 * b) / 13.0).cos(),
+                ];
+                mask.put_pixel(x, y, image::Luma([255]));
+            }
+            image.put_pixel(x, y, Rgb(value.map(|v| (v * 255.0).round() as u8)));
+        }
+    }
+    (image, mask)
 }

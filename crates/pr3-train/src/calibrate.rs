@@ -129,8 +129,8 @@ fn fit_offset(
         return Ok(None);
     };
     let anchor = match r.anchor {
-        Anchor::Top => "the highest cell at the object's top",
-        Anchor::Middle => "cells in the middle of platform to top (too few fitted to find the top)",
+        Anchor::Top => "the fitted cells one face, at the object's top",
+        Anchor::Middle => "the fitted cells spread over the body, midway between platform and top",
     };
     hooks.note(format!(
         "parallax: offset {:.4}, {anchor} ({}/{} template cells fitted, {:.4} to {:.4}; \
