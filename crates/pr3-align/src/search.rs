@@ -93,15 +93,32 @@ pub struct Acceptance {
     /// right ones' lowest (0.18) on half of the mug's test split (bench/RESULTS.md).
     #[serde(default = "default_min_part_score")]
     pub min_part_score: f64,
+    /// The least [`Alignment::twin_margin`]: below it the object turned a half turn,
+    /// at the place that fits that turn best, explains the image about as well (a
+    /// head-to-tail flip of an elongated object, or its visible half matched the wrong
+    /// way round). Chosen on the dev objects' val splits: it flags the duck's flip at
+    /// 0.008 and one of its 96 correct poses (0.012); the next correct one is at 0.060,
+    /// and no other object's correct pose comes under 0.10 (bench/RESULTS.md).
+    #[serde(default = "default_min_twin_margin")]
+    pub min_twin_margin: f64,
 }
 
 fn default_min_part_score() -> f64 {
     0.12
 }
 
+fn default_min_twin_margin() -> f64 {
+    0.05
+}
+
 impl Default for Acceptance {
     fn default() -> Self {
-        Self { min_score: 0.45, min_angle_margin: 0.02, min_part_score: default_min_part_score() }
+        Self {
+            min_score: 0.45,
+            min_angle_margin: 0.02,
+            min_part_score: default_min_part_score(),
+            min_twin_margin: default_min_twin_margin(),
+        }
     }
 }
 
@@ -116,6 +133,9 @@ pub enum Doubt {
     AnglePartUnseen,
     /// Another angle at the same place matches nearly as well.
     AmbiguousAngle,
+    /// The object turned a half turn, wherever that fits best, matches nearly as
+    /// well: head and tail are not told apart.
+    HalfTurnTwin,
 }
 
 impl Doubt {
@@ -125,6 +145,7 @@ impl Doubt {
             Self::LowScore => "low_score",
             Self::AnglePartUnseen => "angle_part_unseen",
             Self::AmbiguousAngle => "ambiguous_angle",
+            Self::HalfTurnTwin => "half_turn_twin",
         }
     }
 
@@ -146,6 +167,12 @@ impl Doubt {
                  the image hardly tells this angle from another",
                 found.angle_margin.unwrap_or_default(),
                 accept.min_angle_margin
+            ),
+            Self::HalfTurnTwin => format!(
+                "doubtful angle: the object turned a half turn, placed where that fits best, scores {:+.3} against it \
+                 (at least {:+.3} accepted); head and tail are not told apart",
+                found.twin_margin.unwrap_or_default(),
+                accept.min_twin_margin
             ),
         }
     }
@@ -197,6 +224,13 @@ pub struct Alignment {
     /// other one (near 0 or below: it hardly does, as for a mug whose handle is hidden).
     /// Measured by [`align_judged`] only; [`align`] leaves it `None`.
     pub angle_margin: Option<f64>,
+    /// `score` less the best score of the template turned a half turn (±15°) with
+    /// its position searched anew within the object's radius: how clearly the image
+    /// tells head from tail even where the flipped object would stand elsewhere (its
+    /// visible half matched the wrong way round). Measured by [`align_judged`] for
+    /// objects whose half turn is not a symmetry, and where the whole view decides the
+    /// angle (where the asymmetric part does, its margin covers the half turn).
+    pub twin_margin: Option<f64>,
     /// The asymmetric part's own score at the pose, in [0, 1], where it decided the
     /// angle (`AlignConfig::angle_from_asymmetry`; measured by [`align_judged`]).
     pub part_score: Option<f64>,
@@ -212,6 +246,8 @@ impl Alignment {
             Some(Doubt::AnglePartUnseen)
         } else if self.angle_margin.is_some_and(|m| m < accept.min_angle_margin) {
             Some(Doubt::AmbiguousAngle)
+        } else if self.twin_margin.is_some_and(|m| m < accept.min_twin_margin) {
+            Some(Doubt::HalfTurnTwin)
         } else {
             None
         }
@@ -266,17 +302,43 @@ fn align_with(template: &Template, image: &RgbImage, prior: &ImagePose, cfg: &Al
         }
     }
     let plane = pyramid.level(template.finest);
-    let (best, angle_margin, part_score) = match template.asymmetric().filter(|_| cfg.angle_from_asymmetry) {
+    let (best, angle_margin, part_score, twin_margin) = match template.asymmetric().filter(|_| cfg.angle_from_asymmetry)
+    {
         Some(part) => {
             let (best, judged) = angle_from_part(template, part, plane, &best, cfg.accept.min_part_score as f32);
             let judged = judge.then_some(judged);
-            (best, judged.map(|j| f64::from(j.margin)), judged.map(|j| f64::from(j.score)))
+            (best, judged.map(|j| f64::from(j.margin)), judged.map(|j| f64::from(j.score)), None)
         }
-        None => (best, judge.then(|| f64::from(best.score - best_rival(template, plane, &best))), None),
+        None => {
+            let margin = judge.then(|| f64::from(best.score - best_rival(template, plane, &best)));
+            let twin = (judge && template.symmetry_order % 2 == 1)
+                .then(|| f64::from(best.score - half_turn_twin(template, &pyramid, &best, cfg)));
+            (best, margin, None, twin)
+        }
     };
     let scale = f64::from(1u32 << template.finest);
     let pose = ImagePose::new(best.u * scale, best.v * scale, best.theta).rescaled(native, own);
-    Alignment { pose, score: f64::from(best.score), angle_margin, part_score }
+    Alignment { pose, score: f64::from(best.score), angle_margin, part_score, twin_margin }
+}
+
+/// How far the half-turn twin's angle may lie from exactly half a turn, degrees
+/// either way: the flipped appearance need not be the same view turned exactly.
+const TWIN_HALF_RANGE_DEG: f64 = 15.0;
+
+/// The best score of the template turned half a turn from `best` (finest level
+/// coordinates), its position searched anew, coarse to fine, within the object's
+/// radius: a flipped object matched on its visible half stands elsewhere.
+fn half_turn_twin(template: &Template, pyramid: &Pyramid, best: &Candidate, cfg: &AlignConfig) -> f32 {
+    let scale = f64::from(1u32 << template.finest);
+    let radius = f64::from(template.level(template.finest).radius) * scale;
+    let prior = ImagePose::new(best.u * scale, best.v * scale, best.theta + 180.0);
+    let twin = AlignConfig {
+        search_radius_px: radius,
+        angles: AngleSearch::Around { half_range_deg: TWIN_HALF_RANGE_DEG },
+        global_below: None,
+        ..*cfg
+    };
+    search(template, pyramid, &prior, &twin).score
 }
 
 /// The best score at `best`'s position over the angles of the symmetry period at

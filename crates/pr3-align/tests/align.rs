@@ -330,6 +330,49 @@ fn the_angle_margin_and_score_say_when_a_pose_is_too_doubtful_to_act_on() {
     assert_eq!(nothing.doubt(&cfg.accept), Some(Doubt::LowScore), "{nothing:?}");
 }
 
+#[test]
+fn a_half_turn_twin_that_explains_the_image_as_well_makes_the_angle_doubtful() {
+    use pr3_align::{align_judged, Doubt};
+    let cfg = AlignConfig::default();
+    let template = template();
+    let truth = ImagePose::new(170.0, 120.0, 200.0);
+    let prior = ImagePose::new(176.0, 114.0, 0.0);
+    let (image, _) = render(truth, 1.0, 0.0, [0.35, 0.4, 0.5]);
+    let clear = align_judged(&template, &image, &prior, &cfg);
+    assert!(angle_error_deg(clear.pose.theta_deg, truth.theta_deg, 1) < 1.0, "{clear:?}");
+    let margin = clear.twin_margin.expect("measured for an object without half-turn symmetry");
+    assert!(margin > 2.0 * cfg.accept.min_twin_margin, "head and tail in view tell the angle: {clear:?}");
+    assert_eq!(clear.doubt(&cfg.accept), None);
+    // The head, eye and tip washed out (the body's colour, the tip the platform's):
+    // a plain ellipse, which the object turned half a turn explains as well.
+    let (mut hidden, mask) = render(truth, 1.0, 0.0, [0.35, 0.4, 0.5]);
+    let (s, c) = truth.theta_deg.to_radians().sin_cos();
+    for y in 0..H {
+        for x in 0..W {
+            if mask.get_pixel(x, y)[0] == 0 {
+                continue;
+            }
+            let (du, dv) = (x as f64 + 0.5 - truth.u, y as f64 + 0.5 - truth.v);
+            let (a, b) = (c * du - s * dv, s * du + c * dv);
+            let ramp = 0.8 + 0.2 * y as f32 / H as f32;
+            let colour = if (a / 36.0).powi(2) + (b / 22.0).powi(2) <= 1.0 {
+                [0.95f32, 0.85, 0.2]
+            } else {
+                [0.35f32 * ramp, 0.4 * ramp, 0.5 * ramp]
+            };
+            hidden.put_pixel(x, y, Rgb(colour.map(|v| (v * 255.0).round() as u8)));
+        }
+    }
+    let found = align_judged(&template, &hidden, &prior, &cfg);
+    assert!(found.twin_margin.is_some_and(|m| m < cfg.accept.min_twin_margin), "{found:?}");
+    assert!(matches!(found.doubt(&cfg.accept), Some(Doubt::HalfTurnTwin | Doubt::AmbiguousAngle)), "{found:?}");
+    // A view whose half turn is a symmetry has no twin to measure.
+    let annotated = ImagePose::new(150.0, 110.0, 20.0);
+    let (annotated_image, mask) = render(annotated, 1.0, 0.0, [0.35, 0.4, 0.5]);
+    let symmetric = Template::new(&annotated_image, &mask, annotated, 2, &cfg).unwrap();
+    assert_eq!(align_judged(&symmetric, &image, &prior, &cfg).twin_margin, None);
+}
+
 /// A larger mug than [`mug`], closer to a real one: a disc of radius 60 whose colour
 /// depends on the distance from its centre, a thin handle (24 × 12 px) in the colour
 /// of its rim, and a light from `light_deg` (screen angle, counter-clockwise) whose
