@@ -1,13 +1,13 @@
 //! The subcommands' bodies.
 
-use crate::{DeviceArg, HeadArg, PresetArg, SynthesisArg};
+use crate::{DeviceArg, HeadArg, HeatmapLossArg, PresetArg, SynthesisArg};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use pr3_align::{Acceptance, Doubt};
 use pr3_net::Estimator;
 use pr3_synth::dataset::read_image;
 use pr3_synth::{Dataset, SynthConfig, Synthesizer};
-use pr3_train::{evaluate_test_split, Ablation, EvalReport, TrainConfig};
+use pr3_train::{evaluate_split, Ablation, EvalReport, TrainConfig};
 use pr3_types::{PoseErrors, PoseMetrics};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -60,6 +60,11 @@ pub struct TrainArgs {
     /// Override the preset's synthesis.
     #[arg(long, value_enum)]
     synthesis: Option<SynthesisArg>,
+    /// Override how the heatmaps are trained: `mse` draws the Gaussian (the paper's
+    /// eq. 4), `softmax` makes each heatmap a distribution over its pixels
+    /// (cross-entropy against the normalised Gaussian).
+    #[arg(long, value_enum)]
+    heatmap_loss: Option<HeatmapLossArg>,
     /// Override the network input size, as WIDTHxHEIGHT (for example 112x75).
     #[arg(long, value_parser = parse_size)]
     input: Option<(u32, u32)>,
@@ -107,6 +112,9 @@ pub fn train(args: TrainArgs) -> Result<()> {
         cfg.net.input_width = w;
         cfg.net.input_height = h;
         cfg.synthesis = SynthConfig { augment, ..SynthConfig::paper(w, h) };
+    }
+    if let Some(loss) = args.heatmap_loss {
+        cfg.net.heatmap_softmax = matches!(loss, HeatmapLossArg::Softmax);
     }
     if let Some(s) = args.synthesis {
         cfg.synthesis.augment = synthesis_for(s, &cfg).augment;
@@ -182,13 +190,14 @@ fn load_estimator(model: &Path, device_arg: DeviceArg, no_align: bool) -> Result
 pub fn eval(
     model: &Path,
     dataset: &Path,
+    split: pr3_synth::Split,
     json: bool,
     details: Option<&Path>,
     device_arg: DeviceArg,
     no_align: bool,
 ) -> Result<()> {
     let estimator = load_estimator(model, device_arg, no_align)?;
-    let report = evaluate_test_split(&estimator, dataset).context("evaluation failed")?;
+    let report = evaluate_split(&estimator, dataset, split).context("evaluation failed")?;
     let m = report.metrics;
     if let Some(path) = details {
         let mut w = csv::Writer::from_path(path).with_context(|| format!("cannot write {}", path.display()))?;
@@ -206,6 +215,7 @@ pub fn eval(
             "align_score",
             "angle_margin",
             "part_score",
+            "twin_margin",
             "doubt",
         ])?;
         for (item, est, e) in &report.items {
@@ -224,6 +234,7 @@ pub fn eval(
                 fixed4(est.alignment.map(|a| a.score)),
                 fixed4(est.alignment.and_then(|a| a.angle_margin)),
                 fixed4(est.alignment.and_then(|a| a.part_score)),
+                fixed4(est.alignment.and_then(|a| a.twin_margin)),
                 est.doubt.map(|d| d.as_str().to_owned()).unwrap_or_default(),
             ])?;
         }
@@ -249,8 +260,12 @@ pub fn eval(
 /// metrics of the rest: what a cell that moves only on accepted poses would see.
 fn print_acceptance(report: &EvalReport, accept: &Acceptance) {
     let count = |d: Doubt| report.items.iter().filter(|(_, e, _)| e.doubt == Some(d)).count();
-    let (low, unseen, ambiguous) =
-        (count(Doubt::LowScore), count(Doubt::AnglePartUnseen), count(Doubt::AmbiguousAngle));
+    let (low, unseen, ambiguous, twin) = (
+        count(Doubt::LowScore),
+        count(Doubt::AnglePartUnseen),
+        count(Doubt::AmbiguousAngle),
+        count(Doubt::HalfTurnTwin),
+    );
     let accepted: Vec<PoseErrors> =
         report.items.iter().filter(|(_, e, _)| e.doubt.is_none()).map(|(_, _, x)| *x).collect();
     let failures_refused = report.items.iter().filter(|(_, e, x)| e.doubt.is_some() && !x.success()).count();
@@ -260,9 +275,15 @@ fn print_acceptance(report: &EvalReport, accept: &Acceptance) {
     } else {
         String::new()
     };
+    // The half-turn twin's line only where it was measured.
+    let twin = if report.items.iter().any(|(_, e, _)| e.alignment.is_some_and(|a| a.twin_margin.is_some())) {
+        format!(", half-turn twin margin < {:.3}: {twin}", accept.min_twin_margin)
+    } else {
+        String::new()
+    };
     print!(
-        "doubtful: {} of {} (score < {:.2}: {low}{part}, angle margin < {:.3}: {ambiguous}; {failures_refused} of them failures)",
-        low + unseen + ambiguous,
+        "doubtful: {} of {} (score < {:.2}: {low}{part}, angle margin < {:.3}: {ambiguous}{twin}; {failures_refused} of them failures)",
+        report.items.iter().filter(|(_, e, _)| e.doubt.is_some()).count(),
         report.items.len(),
         accept.min_score,
         accept.min_angle_margin,

@@ -69,18 +69,48 @@ pub enum SynthesisArg {
     Extended,
 }
 
+/// How the heatmaps are trained.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum HeatmapLossArg {
+    /// MSE against the Gaussian (the paper's eq. 4).
+    Mse,
+    /// Cross-entropy of a spatial softmax against the normalised Gaussian.
+    Softmax,
+}
+
+/// Which labeled split to score.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum SplitArg {
+    /// `val/`: for choosing thresholds, rules and settings.
+    Val,
+    /// `test/`: for reporting only.
+    Test,
+}
+
+impl From<SplitArg> for pr3_synth::Split {
+    fn from(arg: SplitArg) -> Self {
+        match arg {
+            SplitArg::Val => Self::Val,
+            SplitArg::Test => Self::Test,
+        }
+    }
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Train a model from a data set's annotated image, background and unlabeled images.
     Train(commands::TrainArgs),
-    /// Evaluate a model on DATASET/test (labels.csv): APE, AAE, SR and fps.
+    /// Evaluate a model on DATASET/test (or val) labels.csv: APE, AAE, SR and fps.
     Eval {
         /// Model folder written by `pr3 train`.
         #[arg(long)]
         model: PathBuf,
-        /// Data set folder with test/labels.csv.
+        /// Data set folder with test/labels.csv (val/labels.csv with --split val).
         #[arg(long)]
         dataset: PathBuf,
+        /// The labeled split scored.
+        #[arg(long, value_enum, default_value = "test")]
+        split: SplitArg,
         /// Print exactly one JSON line {"ape","aae","sr","n","fps"} (sr in percent).
         #[arg(long)]
         json: bool,
@@ -146,8 +176,8 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Train(args) => commands::train(args),
-        Command::Eval { model, dataset, json, details, device, no_align } => {
-            commands::eval(&model, &dataset, json, details.as_deref(), device, no_align)
+        Command::Eval { model, dataset, split, json, details, device, no_align } => {
+            commands::eval(&model, &dataset, split.into(), json, details.as_deref(), device, no_align)
         }
         Command::Predict { model, images, out, maps, device, no_align } => {
             commands::predict(&model, &images, out.as_deref(), maps.as_deref(), device, no_align)

@@ -1,7 +1,8 @@
 //! Reading a data set in the layout of `datasets/README.md`.
 //!
 //! Training reads only `annotated/`, `background.png` and `unlabeled/`;
-//! [`Dataset::test_split`] reads `test/` and is for evaluation alone.
+//! [`Dataset::labeled_split`] reads `val/` (for choosing rules and settings) or
+//! `test/` (for reporting alone); training never reads either.
 
 use crate::DatasetError;
 use image::DynamicImage;
@@ -79,10 +80,29 @@ pub struct AnnotatedLabel {
     pub keypoints: Vec<[f64; 2]>,
 }
 
-/// One labeled test image.
+/// A labeled split of a data set: `val/` to choose thresholds, rules and settings
+/// on, `test/` to report on.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Split {
+    Val,
+    #[default]
+    Test,
+}
+
+impl Split {
+    /// The split's folder name.
+    pub fn dir(self) -> &'static str {
+        match self {
+            Self::Val => "val",
+            Self::Test => "test",
+        }
+    }
+}
+
+/// One labeled image of a split.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TestItem {
-    /// The file name as `labels.csv` gives it, relative to `test/`.
+    /// The file name as `labels.csv` gives it, relative to the split's folder.
     pub file: String,
     pub path: PathBuf,
     pub pose: ImagePose,
@@ -154,7 +174,12 @@ impl Dataset {
 
     /// Reads `test/labels.csv` of the data set at `root`.
     pub fn test_split(root: &Path) -> Result<Vec<TestItem>, DatasetError> {
-        let labels = root.join("test/labels.csv");
+        Self::labeled_split(root, Split::Test)
+    }
+
+    /// Reads `SPLIT/labels.csv` of the data set at `root`.
+    pub fn labeled_split(root: &Path, split: Split) -> Result<Vec<TestItem>, DatasetError> {
+        let labels = root.join(split.dir()).join("labels.csv");
         let mut reader = csv::Reader::from_path(&labels).map_err(|e| DatasetError::unreadable(&labels, e))?;
         let mut items = Vec::new();
         for (row, record) in reader.deserialize::<(String, f64, f64, f64)>().enumerate() {
@@ -165,11 +190,11 @@ impl Dataset {
             if ![u, v, theta].iter().all(|x| x.is_finite()) {
                 return Err(DatasetError::invalid(&labels, format!("line {line}: non-finite value")));
             }
-            let path = root.join("test").join(&file);
+            let path = root.join(split.dir()).join(&file);
             items.push(TestItem { file, path, pose: ImagePose::new(u, v, theta) });
         }
         if items.is_empty() {
-            return Err(DatasetError::invalid(&labels, "no test images listed"));
+            return Err(DatasetError::invalid(&labels, "no images listed"));
         }
         Ok(items)
     }

@@ -16,7 +16,7 @@ pub mod toy;
 pub mod warp;
 pub mod write;
 
-pub use dataset::{Dataset, DatasetCamera, DatasetMeta, TestItem};
+pub use dataset::{Dataset, DatasetCamera, DatasetMeta, Split, TestItem};
 pub use error::DatasetError;
 pub use mask::{derive_mask, MaskError};
 pub use similarity::Similarity;

@@ -4,7 +4,7 @@
 use crate::TrainError;
 use pr3_net::{Estimate, Estimator};
 use pr3_synth::dataset::read_image;
-use pr3_synth::{Dataset, TestItem};
+use pr3_synth::{Dataset, Split, TestItem};
 use pr3_types::{PoseErrors, PoseMetrics};
 use serde::Serialize;
 use std::path::Path;
@@ -25,8 +25,13 @@ pub struct EvalReport {
 /// Evaluates `estimator` on `dataset_root/test` (labels.csv), one image at a time.
 /// Angle errors use the symmetry order the model was trained for.
 pub fn evaluate_test_split(estimator: &Estimator, dataset_root: &Path) -> Result<EvalReport, TrainError> {
+    evaluate_split(estimator, dataset_root, Split::Test)
+}
+
+/// [`evaluate_test_split`] on any labeled split (`val/` to choose settings on).
+pub fn evaluate_split(estimator: &Estimator, dataset_root: &Path, split: Split) -> Result<EvalReport, TrainError> {
     let symmetry = estimator.checkpoint().net.symmetry_order;
-    let items = Dataset::test_split(dataset_root)?;
+    let items = Dataset::labeled_split(dataset_root, split)?;
     let images = items.iter().map(|item| read_image(&item.path)).collect::<Result<Vec<_>, _>>()?;
     // One warm-up run: the first call pays for libtorch's lazy initialisation.
     if let Some(first) = images.first() {
@@ -41,6 +46,6 @@ pub fn evaluate_test_split(estimator: &Estimator, dataset_root: &Path) -> Result
         out.push((item, pred, errors));
     }
     let errors: Vec<_> = out.iter().map(|(_, _, e)| *e).collect();
-    let metrics = PoseMetrics::aggregate(&errors).expect("test split is not empty");
+    let metrics = PoseMetrics::aggregate(&errors).expect("a labeled split is not empty");
     Ok(EvalReport { metrics, fps: out.len() as f64 / elapsed, items: out })
 }

@@ -17,6 +17,6 @@ pub mod trainer;
 
 pub use config::{Ablation, Preset, TrainConfig};
 pub use error::TrainError;
-pub use evaluate::{evaluate_test_split, EvalReport};
+pub use evaluate::{evaluate_split, evaluate_test_split, EvalReport};
 pub use progress::{silent, CancelToken, Hooks, Progress, Stage, TrainEvent};
 pub use trainer::{train, train_resumable, TrainReport};
