@@ -42,6 +42,11 @@ pub struct NetConfig {
     /// minus the pose angle, and its distance (input pixels), in the annotated view.
     pub keypoint_offsets_deg: Vec<f64>,
     pub keypoint_distances_px: Vec<f64>,
+    /// The heatmap channels are the logits of a distribution over the map's
+    /// pixels (a spatial softmax, trained by cross-entropy against the normalised
+    /// Gaussian), not the Gaussian itself (trained by MSE, the paper's eq. 4).
+    #[serde(default)]
+    pub heatmap_softmax: bool,
 }
 
 impl NetConfig {

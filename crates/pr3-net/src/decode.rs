@@ -78,6 +78,7 @@ mod tests {
             symmetry_order: 1,
             keypoint_offsets_deg: offsets,
             keypoint_distances_px: distances,
+            heatmap_softmax: false,
         };
         // Observed: reference at (30.3, 25.6), keypoint at θ = 120°.
         let (u, v, t) = (30.3, 25.6, 120.0f64);

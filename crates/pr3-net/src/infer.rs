@@ -136,7 +136,7 @@ impl Network {
         let frame = self.frame(image);
         let input = frames_to_tensor(&[&frame], self.device);
         let maps = tch::no_grad(|| self.net.forward(&input, false, true)).maps?;
-        let maps = maps.get(0).to_device(Device::Cpu);
+        let maps = self.net.readable_maps(&maps).get(0).to_device(Device::Cpu);
         Some((0..maps.size()[0]).map(|c| crate::preprocess::tensor_to_frame(&maps.get(c))).collect())
     }
 }
@@ -214,7 +214,7 @@ pub fn estimate_input_frame(net: &Pr3Net, input: &tch::Tensor) -> Result<Vec<Ima
         let rows = Vec::<Vec<f64>>::try_from(pose)?;
         match out.maps {
             Some(maps) if heatmap => {
-                let maps = maps.to_device(Device::Cpu);
+                let maps = net.readable_maps(&maps).to_device(Device::Cpu);
                 rows.iter().enumerate().map(|(i, r)| decode_maps(&maps.get(i as i64), cfg, r[2])).collect()
             }
             _ => Ok(rows.iter().map(|r| ImagePose::new(r[0], r[1], r[2])).collect()),

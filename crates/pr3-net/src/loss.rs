@@ -36,6 +36,23 @@ pub fn map_loss(predicted: &Tensor, target: &Tensor, positive_weight: f64) -> Te
     ((predicted - target).square() * weight).mean(Kind::Float)
 }
 
+/// Cross-entropy between each heatmap channel's spatial softmax (`logits`,
+/// N×K×H×W) and the target Gaussian normalised to a distribution: the map is asked
+/// where the point is, all its pixels competing, rather than to draw the Gaussian's
+/// height at every pixel (MSE, whose empty majority drowns the small peak and
+/// learns slowly). Channels whose target is empty (a keypoint outside the frame)
+/// are left out. Returns the mean over the channels kept.
+pub fn spatial_softmax_loss(logits: &Tensor, target: &Tensor) -> Tensor {
+    let size = logits.size();
+    let (n, k) = (size[0], size[1]);
+    let log_p = logits.reshape([n, k, -1]).log_softmax(-1, Kind::Float);
+    let t = target.reshape([n, k, -1]).clamp_min(0.0);
+    let mass = t.sum_dim_intlist(-1, true, Kind::Float);
+    let kept = mass.gt(1e-3).to_kind(Kind::Float).squeeze_dim(-1);
+    let cross_entropy = -(t / mass.clamp_min(1e-6) * log_p).sum_dim_intlist(-1, false, Kind::Float);
+    (cross_entropy * &kept).sum(Kind::Float) / kept.sum(Kind::Float).clamp_min(1.0)
+}
+
 /// Translation consistency (eq. 7): `shifted` is the output for the image moved
 /// by (Δu, Δv) (N×2, input pixels), so u0 should equal u1 − Δu, v0 = v1 − Δv and
 /// θ0 = θ1.
@@ -119,6 +136,31 @@ mod tests {
         assert!((map_loss(&pred, &target, 0.0).double_value(&[]) - 0.5).abs() < 1e-6);
         // Weighted: pixel 0 has weight 1 + 4·1 = 5 → (5·1 + 0) / 2.
         assert!((map_loss(&pred, &target, 4.0).double_value(&[]) - 2.5).abs() < 1e-6);
+    }
+
+    #[test]
+    fn spatial_softmax_loss_is_least_at_the_target_and_skips_empty_channels() {
+        // One 1×2×3×3 target: channel 0 a peak at the centre, channel 1 empty (a
+        // keypoint outside the frame).
+        let mut peak = vec![0.0f32; 9];
+        peak[4] = 1.0;
+        let target = Tensor::from_slice(&[peak.clone(), vec![0.0; 9]].concat()).view([1, 2, 3, 3]);
+        let logits = |centre: f32, other: f32| {
+            let mut c0 = vec![0.0f32; 9];
+            c0[4] = centre;
+            Tensor::from_slice(&[c0, vec![other; 9]].concat()).view([1, 2, 3, 3])
+        };
+        let at = |centre, other| spatial_softmax_loss(&logits(centre, other), &target).double_value(&[]);
+        // Uniform: −log(1/9); a sharper peak at the target costs less, whatever the
+        // empty channel says.
+        assert!((at(0.0, 0.0) - 9f64.ln()).abs() < 1e-5, "{}", at(0.0, 0.0));
+        assert!(at(5.0, 0.0) < at(1.0, 0.0) && at(1.0, 0.0) < at(0.0, 0.0));
+        assert!((at(5.0, 0.0) - at(5.0, 7.0)).abs() < 1e-9);
+        // The peak anywhere else costs more than uniform.
+        let mut wrong = vec![0.0f32; 9];
+        wrong[0] = 5.0;
+        let off = Tensor::from_slice(&[wrong, vec![0.0; 9]].concat()).view([1, 2, 3, 3]);
+        assert!(spatial_softmax_loss(&off, &target).double_value(&[]) > at(0.0, 0.0));
     }
 
     #[test]

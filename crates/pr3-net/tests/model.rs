@@ -19,6 +19,7 @@ fn config(width: u32, height: u32) -> NetConfig {
         symmetry_order: 1,
         keypoint_offsets_deg: vec![10.0, 170.0],
         keypoint_distances_px: vec![12.0, 9.0],
+        heatmap_softmax: false,
     }
 }
 
@@ -41,6 +42,25 @@ fn branches_produce_pose_and_full_resolution_maps() {
     let net2 = Pr3Net::new(&vs2.root(), &plain);
     assert_eq!(net2.forward(&x, false, true).pose.size(), vec![2, 3]);
     assert!(vs2.variables().len() < vs.variables().len(), "ablation must drop the auxiliary branch");
+}
+
+#[test]
+fn spatial_softmax_heatmaps_read_as_distributions_and_the_foreground_as_it_is() {
+    let cfg = NetConfig { heatmap_softmax: true, ..config(64, 48) };
+    let vs = nn::VarStore::new(Device::Cpu);
+    let net = Pr3Net::new(&vs.root(), &cfg);
+    let x = Tensor::rand([2, 1, 48, 64], (Kind::Float, Device::Cpu));
+    let maps = net.forward(&x, false, true).maps.unwrap();
+    let read = net.readable_maps(&maps);
+    assert_eq!(read.size(), maps.size());
+    assert!(read.narrow(1, 0, 1).allclose(&maps.narrow(1, 0, 1), 0.0, 0.0, false), "foreground untouched");
+    let mass = read.narrow(1, 1, 3).sum_dim_intlist([2, 3].as_slice(), false, Kind::Float);
+    assert!(mass.allclose(&Tensor::ones([2, 3], (Kind::Float, Device::Cpu)), 1e-5, 1e-5, false), "{mass}");
+    assert!(read.narrow(1, 1, 3).min().double_value(&[]) > 0.0);
+    // The MSE heatmaps are read as they come out.
+    let plain = Pr3Net::new(&nn::VarStore::new(Device::Cpu).root(), &config(64, 48));
+    let maps = plain.forward(&x, false, true).maps.unwrap();
+    assert!(plain.readable_maps(&maps).allclose(&maps, 0.0, 0.0, false));
 }
 
 #[test]

@@ -138,6 +138,7 @@ impl TrainConfig {
             symmetry_order: 1,
             keypoint_offsets_deg: vec![],
             keypoint_distances_px: vec![],
+            heatmap_softmax: false,
         }
     }
 

@@ -12,9 +12,9 @@ use crate::config::TrainConfig;
 use crate::progress::{Hooks, Stage, TrainEvent};
 use crate::schedule::learning_rate;
 use crate::shift::translate;
-use crate::trainer::{combine, supervised_terms, FINETUNE_OFFSET};
+use crate::trainer::{combine, heatmap_loss, supervised_terms, FINETUNE_OFFSET};
 use crate::TrainError;
-use pr3_net::loss::{consistency_loss, map_loss, pose_loss, AdaptiveWeights};
+use pr3_net::loss::{consistency_loss, pose_loss, AdaptiveWeights};
 use pr3_net::preprocess::{frame_for, frames_to_tensor};
 use pr3_net::{NetConfig, PoseHead, Pr3Net};
 use pr3_synth::dataset::read_image;
@@ -87,11 +87,12 @@ pub fn finetune(
                     let labeled_maps = maps.narrow(0, 0, n);
                     let supervised =
                         combine(awl, cfg, &supervised_terms(&pose(0), Some(&labeled_maps), &labeled, cfg, symmetry));
-                    // The target: the original image's heatmaps, held fixed, moved by Δ.
+                    // The target: the original image's heatmaps (their distributions,
+                    // for spatial-softmax heatmaps), held fixed, moved by Δ.
                     let k = maps.size()[1] - 1;
-                    let target = translate(&maps.narrow(0, n, n).narrow(1, 1, k).detach(), &shifts);
-                    let lh = map_loss(&maps.narrow(0, 2 * n, n).narrow(1, 1, k), &target, cfg.heatmap_positive_weight)
-                        * cfg.heatmap_loss_scale;
+                    let original = net.readable_maps(&maps.narrow(0, n, n).detach()).narrow(1, 1, k);
+                    let target = translate(&original, &shifts);
+                    let lh = heatmap_loss(&maps.narrow(0, 2 * n, n).narrow(1, 1, k), &target, cfg);
                     // Each consistency term weighs like its supervised task (eq. 5's σ).
                     let (lc, lh) = if cfg.awl { (awl.scale(0, &lc), awl.scale(2, &lh)) } else { (lc, lh) };
                     supervised + (lc + lh) * cfg.consistency_weight

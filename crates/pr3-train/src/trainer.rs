@@ -13,7 +13,7 @@ use pr3_align::ParallaxFit;
 use pr3_net::checkpoint::{save_checkpoint, Checkpoint, TEMPLATE_DIR, TEMPLATE_FILES};
 use pr3_net::decode::keypoint_geometry;
 use pr3_net::infer::estimate_input_frame;
-use pr3_net::loss::{map_loss, pose_loss, AdaptiveWeights};
+use pr3_net::loss::{map_loss, pose_loss, spatial_softmax_loss, AdaptiveWeights};
 use pr3_net::{NetConfig, Pr3Net};
 use pr3_synth::{Dataset, SampleStream, Synthesizer};
 use pr3_types::{PoseErrors, PoseMetrics};
@@ -80,8 +80,18 @@ pub(crate) fn supervised_terms(
     let lp = pose_loss(pose, &batch.poses, symmetry);
     let Some(maps) = maps else { return vec![lp] };
     let ls = map_loss(&maps.narrow(1, 0, 1), &batch.masks, 0.0);
-    let lk = map_loss(&maps.narrow(1, 1, batch.heatmaps.size()[1]), &batch.heatmaps, cfg.heatmap_positive_weight);
-    vec![lp, ls, lk * cfg.heatmap_loss_scale]
+    let heatmaps = maps.narrow(1, 1, batch.heatmaps.size()[1]);
+    vec![lp, ls, heatmap_loss(&heatmaps, &batch.heatmaps, cfg)]
+}
+
+/// The heatmap task's loss (eq. 4, or the spatial softmax's cross-entropy; see
+/// `NetConfig::heatmap_softmax`) of `predicted` against `target` maps.
+pub(crate) fn heatmap_loss(predicted: &Tensor, target: &Tensor, cfg: &TrainConfig) -> Tensor {
+    if cfg.net.heatmap_softmax {
+        spatial_softmax_loss(predicted, target)
+    } else {
+        map_loss(predicted, target, cfg.heatmap_positive_weight) * cfg.heatmap_loss_scale
+    }
 }
 
 /// Combines task losses by the adaptive weighted loss (eq. 5), or sums them.

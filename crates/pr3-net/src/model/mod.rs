@@ -58,4 +58,17 @@ impl Pr3Net {
         };
         NetOutput { pose, maps }
     }
+
+    /// `maps` as they are read (decoded, drawn): with spatial-softmax heatmaps
+    /// (`NetConfig::heatmap_softmax`) each heatmap channel turned into its
+    /// distribution over the pixels; the foreground map as it is.
+    pub fn readable_maps(&self, maps: &Tensor) -> Tensor {
+        if !self.config.heatmap_softmax {
+            return maps.shallow_clone();
+        }
+        let (n, c) = (maps.size()[0], maps.size()[1]);
+        let logits = maps.narrow(1, 1, c - 1);
+        let heatmaps = logits.reshape([n, c - 1, -1]).softmax(-1, tch::Kind::Float).view_as(&logits);
+        Tensor::cat(&[maps.narrow(1, 0, 1), heatmaps], 1)
+    }
 }
