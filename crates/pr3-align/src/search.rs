@@ -97,8 +97,9 @@ pub struct Acceptance {
     /// at the place that fits that turn best, explains the image about as well (a
     /// head-to-tail flip of an elongated object, or its visible half matched the wrong
     /// way round). Chosen on the dev objects' val splits: it flags the duck's flip at
-    /// 0.008 and one of its 96 correct poses (0.012); the next correct one is at 0.060,
-    /// and no other object's correct pose comes under 0.10 (bench/RESULTS.md).
+    /// 0.008 and one of its 96 correct poses (0.012); the next correct one the score
+    /// does not already flag is at 0.050, and no other object's correct pose comes
+    /// under 0.10 (bench/RESULTS.md).
     #[serde(default = "default_min_twin_margin")]
     pub min_twin_margin: f64,
 }
@@ -108,7 +109,7 @@ fn default_min_part_score() -> f64 {
 }
 
 fn default_min_twin_margin() -> f64 {
-    0.05
+    0.03
 }
 
 impl Default for Acceptance {
