@@ -85,6 +85,21 @@ pub struct Synthesizer {
     object_radius: f64,
 }
 
+/// The pixel-wise maximum of Gaussians at `point` turned about `centre` by each
+/// multiple of 360°/`copies` (image coordinates, v down).
+fn symmetric_gaussian(w: u32, h: u32, point: (f64, f64), centre: (f64, f64), copies: u32, sigma: f64) -> GrayFrame {
+    let mut frame = render_gaussian(w, h, point.0, point.1, sigma);
+    for j in 1..copies {
+        let (s, c) = (f64::from(j) * std::f64::consts::TAU / f64::from(copies)).sin_cos();
+        let (du, dv) = (point.0 - centre.0, point.1 - centre.1);
+        let turned = render_gaussian(w, h, centre.0 + c * du + s * dv, centre.1 - s * du + c * dv, sigma);
+        for (a, b) in frame.data.iter_mut().zip(&turned.data) {
+            *a = a.max(*b);
+        }
+    }
+    frame
+}
+
 impl Synthesizer {
     /// Prepares the annotated view of `dataset` for synthesis with `config`.
     pub fn new(dataset: &Dataset, config: SynthConfig, seed: u64) -> Self {
@@ -97,7 +112,18 @@ impl Synthesizer {
         let (sx, sy) = (w as f64 / native.0 as f64, h as f64 / native.1 as f64);
         let mut points = vec![(pose.u, pose.v)];
         points.extend(dataset.label.keypoints.iter().map(|[u, v]| (u * sx, v * sy)));
-        let heatmaps = points.iter().map(|&(u, v)| render_gaussian(w, h, u, v, config.heatmap_sigma)).collect();
+        let heatmaps = points
+            .iter()
+            .enumerate()
+            .map(|(i, &point)| {
+                // A keypoint of an object with symmetry order k is where it is and
+                // at its k − 1 turned copies: the image cannot tell them apart (a
+                // block's two ends), so its heatmap has a peak at each (the
+                // reference point, at the centre of the turns, has one).
+                let copies = if i == 0 { 1 } else { dataset.meta.symmetry_order.max(1) };
+                symmetric_gaussian(w, h, point, (pose.u, pose.v), copies, config.heatmap_sigma)
+            })
+            .collect();
         let object_radius = mask_radius(&mask, (pose.u, pose.v));
         Self { config, seed, image, mask, heatmaps, points, pose, background, object_radius }
     }

@@ -151,3 +151,37 @@ fn scene_heights_in_dataset_json_are_read_and_impossible_ones_refused() {
     std::fs::write(root.join("dataset.json"), meta(1.2)).unwrap();
     expect_error(root, "below the camera", "dataset.json");
 }
+
+#[test]
+fn a_symmetric_objects_keypoint_heatmaps_peak_at_every_turned_copy() {
+    // The same toy, declared symmetric under a half turn: each keypoint is also
+    // where the turned object would put it, so its heatmap has a peak there too,
+    // and the reference point's has one.
+    let dir = tempfile::tempdir().unwrap();
+    toy::write_toy_dataset(dir.path(), 4, 4, 7).unwrap();
+    let meta = dir.path().join("dataset.json");
+    let mut json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&meta).unwrap()).unwrap();
+    json["symmetry_order"] = 2.into();
+    std::fs::write(&meta, json.to_string()).unwrap();
+    let dataset = Dataset::load(dir.path()).unwrap();
+    assert_eq!(dataset.meta.symmetry_order, 2);
+    let (w, h) = (96, 64);
+    let mut cfg = SynthConfig::paper(w, h);
+    cfg.center_u = (0.45, 0.55);
+    cfg.center_v = (0.45, 0.55);
+    let synth = Synthesizer::new(&dataset, cfg, 11);
+    let value_near = |hm: &pr3_types::GrayFrame, (u, v): (f64, f64)| {
+        let (x, y) = (u.floor().clamp(0.0, w as f64 - 1.0) as u32, v.floor().clamp(0.0, h as f64 - 1.0) as u32);
+        hm.at(x, y)
+    };
+    for index in 0..5 {
+        let s = synth.sample(index);
+        let (u0, v0) = s.points[0];
+        assert!(value_near(&s.heatmaps[0], (u0, v0)) > 0.7, "reference peak");
+        for (k, (hm, &(u, v))) in s.heatmaps.iter().zip(&s.points).enumerate().skip(1) {
+            let twin = (2.0 * u0 - u, 2.0 * v0 - v);
+            assert!(value_near(hm, (u, v)) > 0.7, "sample {index} keypoint {k}: no peak at the keypoint");
+            assert!(value_near(hm, twin) > 0.7, "sample {index} keypoint {k}: no peak at its half-turn copy {twin:?}");
+        }
+    }
+}
