@@ -77,6 +77,12 @@ pub struct TrainArgs {
     /// Override the synthetic samples per epoch.
     #[arg(long)]
     samples: Option<u64>,
+    /// Also write the network alone as it stands during the supervised stage,
+    /// after the first epoch ending past each multiple of this many seconds, as
+    /// model folders OUT-snapshots/epochNNN-tSSSSSs (the network's accuracy against training
+    /// time; `pr3 eval --no-align` scores one).
+    #[arg(long, value_name = "SECONDS")]
+    snapshot_every_s: Option<u64>,
     #[arg(long, value_enum, default_value = "cpu")]
     device: DeviceArg,
 }
@@ -151,7 +157,16 @@ pub fn train(args: TrainArgs) -> Result<()> {
     let progress = crate::progress::TerminalProgress::new();
     let cancel = pr3_train::CancelToken::new();
     let hooks = pr3_train::Hooks { progress: &progress, cancel: &cancel };
-    let report = pr3_train::train(&dataset, &cfg, device, &args.out, hooks).context("training failed")?;
+    let report = match args.snapshot_every_s {
+        Some(every) => {
+            let mut dir = args.out.clone().into_os_string();
+            dir.push("-snapshots");
+            let snapshots = pr3_train::Snapshots { dir: Path::new(&dir), every: std::time::Duration::from_secs(every) };
+            pr3_train::train_with_snapshots(&dataset, &cfg, device, &args.out, hooks, snapshots)
+        }
+        None => pr3_train::train(&dataset, &cfg, device, &args.out, hooks),
+    }
+    .context("training failed")?;
     eprintln!(
         "wrote {} in {:.0} s (supervised {:.0} s, fine-tuning {:.0} s, waited {:.1} s for data)",
         args.out.display(),

@@ -122,7 +122,7 @@ pub fn train(
     out: &Path,
     hooks: Hooks<'_>,
 ) -> Result<TrainReport, TrainError> {
-    run(dataset, cfg, device, out, hooks, None)
+    run(dataset, cfg, device, out, hooks, None, None)
 }
 
 /// [`train`], keeping its state in `checkpoints` after every supervised epoch
@@ -138,7 +138,50 @@ pub fn train_resumable(
     hooks: Hooks<'_>,
     checkpoints: &Path,
 ) -> Result<TrainReport, TrainError> {
-    run(dataset, cfg, device, out, hooks, Some(checkpoints))
+    run(dataset, cfg, device, out, hooks, Some(checkpoints), None)
+}
+
+/// Where and how often [`train_with_snapshots`] writes the network as it stands
+/// during the supervised stage.
+#[derive(Clone, Copy, Debug)]
+pub struct Snapshots<'a> {
+    /// The folder the snapshots go into, one model folder each, named by the
+    /// epoch and the training time at which it was taken (`epoch021-t00605s`).
+    pub dir: &'a Path,
+    /// A snapshot after the first supervised epoch ending at or past each multiple
+    /// of this since training began (zero: after every epoch).
+    pub every: Duration,
+}
+
+/// What a snapshot's `metrics.json` says: when it was taken, and how far the
+/// supervised stage had come.
+#[derive(Clone, Debug, Serialize)]
+pub struct SnapshotReport {
+    /// Seconds since training began.
+    pub elapsed_s: f64,
+    pub epochs_done: usize,
+    pub epochs: usize,
+    pub steps: usize,
+    pub epoch_loss: f64,
+    /// The learning rate of the last step (the schedule spans all `epochs`: a
+    /// snapshot taken halfway was trained at a higher rate than a shorter training
+    /// ending there would have been).
+    pub learning_rate: f64,
+    pub config: TrainConfig,
+}
+
+/// [`train`], also writing the network alone (no alignment, no fine-tuning) into
+/// `snapshots.dir` as training goes: the network's own accuracy against training
+/// time, from one run. A snapshot is a model folder `pr3 eval` reads.
+pub fn train_with_snapshots(
+    dataset: &Dataset,
+    cfg: &TrainConfig,
+    device: Device,
+    out: &Path,
+    hooks: Hooks<'_>,
+    snapshots: Snapshots<'_>,
+) -> Result<TrainReport, TrainError> {
+    run(dataset, cfg, device, out, hooks, None, Some(snapshots))
 }
 
 fn run(
@@ -148,6 +191,7 @@ fn run(
     out: &Path,
     hooks: Hooks<'_>,
     checkpoints: Option<&Path>,
+    snapshots: Option<Snapshots<'_>>,
 ) -> Result<TrainReport, TrainError> {
     let started = Instant::now();
     if cfg.batch_size == 0 || cfg.train_samples < cfg.batch_size as u64 {
@@ -203,6 +247,7 @@ fn run(
             state.epochs_done, cfg.epochs
         ));
     }
+    let mut next_snapshot = Duration::ZERO;
     for epoch in resumed.as_ref().map_or(0, |s| s.epochs_done)..cfg.epochs {
         let first = if cfg.fresh_samples { epoch as u64 * cfg.train_samples } else { 0 };
         let mut stream = SampleStream::start(Arc::clone(&synth), first, cfg.train_samples, cfg.workers, LOOKAHEAD);
@@ -229,6 +274,29 @@ fn run(
         if let Some(dir) = checkpoints {
             let state = resume::state(cfg, epoch + 1, step, &epoch_losses, data_wait.as_secs_f64(), last_loss);
             resume::save(dir, &vs, &state)?;
+        }
+        if let Some(snap) = snapshots.filter(|_| started.elapsed() >= next_snapshot) {
+            let elapsed = started.elapsed();
+            let report = SnapshotReport {
+                elapsed_s: elapsed.as_secs_f64(),
+                epochs_done: epoch + 1,
+                epochs: cfg.epochs,
+                steps: step,
+                epoch_loss: mean_loss,
+                learning_rate: learning_rate(cfg.learning_rate, step - 1, total_steps, total_steps / 50, 0.05),
+                config: cfg.clone(),
+            };
+            let checkpoint = Checkpoint {
+                align: None,
+                ..Checkpoint::new(net_cfg.clone(), dataset.meta.name.clone(), dataset.native_size())
+            };
+            let folder = snap.dir.join(format!("epoch{:03}-t{:05}s", epoch + 1, elapsed.as_secs()));
+            write_model_dir(&folder, &checkpoint, &vs, &report, &dataset.root.join("annotated"))?;
+            hooks.note(format!("snapshot after epoch {} written to {}", epoch + 1, folder.display()));
+            if !snap.every.is_zero() {
+                let periods = (elapsed.as_secs_f64() / snap.every.as_secs_f64()).floor() + 1.0;
+                next_snapshot = snap.every.mul_f64(periods);
+            }
         }
         hooks.progress.report(TrainEvent::EpochFinished { stage, epoch, epochs, mean_loss, elapsed_s });
     }
@@ -296,7 +364,7 @@ fn write_model_dir(
     out: &Path,
     checkpoint: &Checkpoint,
     vs: &nn::VarStore,
-    report: &TrainReport,
+    report: &impl Serialize,
     annotated: &Path,
 ) -> Result<(), TrainError> {
     let io = |path: &Path| {

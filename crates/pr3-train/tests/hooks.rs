@@ -129,3 +129,28 @@ fn a_stopped_training_resumes_after_the_last_epoch_it_finished() {
         .unwrap();
     assert!(third.events.into_inner().unwrap().iter().any(|e| e == "train 0 start 4"));
 }
+
+#[test]
+fn snapshots_hold_the_network_alone_after_each_epoch_when_asked_for_every_epoch() {
+    let dir = tempfile::tempdir().unwrap();
+    toy::write_toy_dataset(&dir.path().join("toy"), 4, 1, 2).unwrap();
+    let dataset = Dataset::load(&dir.path().join("toy")).unwrap();
+    let snapshots = pr3_train::Snapshots { dir: &dir.path().join("snapshots"), every: std::time::Duration::ZERO };
+    let (cfg, out) = (small_config(), dir.path().join("model"));
+    pr3_train::train_with_snapshots(&dataset, &cfg, tch::Device::Cpu, &out, pr3_train::silent(), snapshots).unwrap();
+    let mut folders: Vec<_> = std::fs::read_dir(snapshots.dir).unwrap().map(|e| e.unwrap().path()).collect();
+    folders.sort();
+    assert_eq!(folders.len(), cfg.epochs, "one per supervised epoch: {folders:?}");
+    let mut epochs_done = vec![];
+    for folder in &folders {
+        let (checkpoint, _, _) = pr3_net::load_checkpoint(folder, tch::Device::Cpu).unwrap();
+        assert!(checkpoint.align.is_none(), "a snapshot is the network alone");
+        let metrics: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(folder.join("metrics.json")).unwrap()).unwrap();
+        epochs_done.push(metrics["epochs_done"].as_u64().unwrap());
+        assert_eq!(metrics["steps"].as_u64().unwrap(), 4 * epochs_done.last().unwrap());
+    }
+    assert_eq!(epochs_done, [1, 2]);
+    let final_model = pr3_net::checkpoint::read_checkpoint(&out).unwrap();
+    assert!(final_model.align.is_some(), "the model itself still aligns");
+}
