@@ -8,6 +8,7 @@ use pr3_net::infer::estimate_input_frame;
 use pr3_net::Pr3Net;
 use pr3_synth::{Dataset, SampleStream, Synthesizer};
 use pr3_train::{Ablation, TrainConfig};
+use std::io::Write;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
@@ -38,14 +39,16 @@ pub fn run(args: BenchArgs) -> Result<()> {
         let started = Instant::now();
         let n = SampleStream::start(Arc::clone(&synth), 0, args.samples, workers, 64).count();
         let rate = n as f64 / started.elapsed().as_secs_f64();
-        println!(
+        writeln!(
+            std::io::stdout(),
             "synthesis: {rate:.0} samples/s with {workers} worker(s) at {}x{}",
-            cfg.synthesis.width, cfg.synthesis.height
-        );
+            cfg.synthesis.width,
+            cfg.synthesis.height
+        )?;
     }
     let device = crate::commands::device(args.device)?;
     let matmul = matmul_gflops(device);
-    println!("matmul: {matmul:.1} GFLOP/s (fp32 1024x1024, {} threads)", tch::get_num_threads());
+    writeln!(std::io::stdout(), "matmul: {matmul:.1} GFLOP/s (fp32 1024x1024, {} threads)", tch::get_num_threads())?;
     if let Some(model) = args.model {
         let (checkpoint, vs, net) = pr3_net::load_checkpoint(&model, device).context("cannot load the model")?;
         let flops = forward_flops(&net);
@@ -60,13 +63,14 @@ pub fn run(args: BenchArgs) -> Result<()> {
             estimate_input_frame(&net, &input)?;
         }
         let per = started.elapsed().as_secs_f64() / runs as f64;
-        println!(
+        writeln!(
+            std::io::stdout(),
             "inference: {:.1} fps, {:.3} GFLOP per image, {:.1} GFLOP/s = {:.0} % of matmul",
             1.0 / per,
             flops / 1e9,
             flops / per / 1e9,
             100.0 * flops / per / 1e9 / matmul
-        );
+        )?;
         drop(vs);
     }
     Ok(())

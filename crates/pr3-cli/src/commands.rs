@@ -257,15 +257,15 @@ pub fn eval(
     }
     if json {
         let line = serde_json::json!({ "ape": m.ape, "aae": m.aae, "sr": m.sr, "n": m.n, "fps": report.fps });
-        println!("{line}");
+        writeln!(std::io::stdout(), "{line}")?;
     } else {
-        println!(
+        writeln!(std::io::stdout(),
             "n={}  APE={:.3} px  AAE={:.3} deg  SR={:.2} %  fps={:.1}  [448x300 scale, threshold 10 px / 10 deg, batch 1]",
             m.n, m.ape, m.aae, m.sr, report.fps
-        );
+        )?;
         // Without the alignment there is nothing to judge a pose by.
         if let (false, Some(align)) = (no_align, estimator.checkpoint().align) {
-            print_acceptance(&report, &align.accept);
+            print_acceptance(&report, &align.accept)?;
         }
     }
     Ok(())
@@ -273,7 +273,7 @@ pub fn eval(
 
 /// How many poses the alignment's acceptance would refuse to act on, and the
 /// metrics of the rest: what a cell that moves only on accepted poses would see.
-fn print_acceptance(report: &EvalReport, accept: &Acceptance) {
+fn print_acceptance(report: &EvalReport, accept: &Acceptance) -> std::io::Result<()> {
     let count = |d: Doubt| report.items.iter().filter(|(_, e, _)| e.doubt == Some(d)).count();
     let (low, unseen, ambiguous, twin) = (
         count(Doubt::LowScore),
@@ -296,17 +296,26 @@ fn print_acceptance(report: &EvalReport, accept: &Acceptance) {
     } else {
         String::new()
     };
-    print!(
+    write!(
+        std::io::stdout(),
         "doubtful: {} of {} (score < {:.2}: {low}{part}, angle margin < {:.3}: {ambiguous}{twin}; {failures_refused} of them failures)",
         report.items.iter().filter(|(_, e, _)| e.doubt.is_some()).count(),
         report.items.len(),
         accept.min_score,
         accept.min_angle_margin,
-    );
+    )?;
     match PoseMetrics::aggregate(&accepted) {
-        Some(a) => println!("; the {} accepted: APE={:.3} px  AAE={:.3} deg  SR={:.2} %", a.n, a.ape, a.aae, a.sr),
-        None => println!("; none accepted"),
+        Some(a) => writeln!(
+            std::io::stdout(),
+            "; the {} accepted: APE={:.3} px  AAE={:.3} deg  SR={:.2} %",
+            a.n,
+            a.ape,
+            a.aae,
+            a.sr
+        )?,
+        None => writeln!(std::io::stdout(), "; none accepted")?,
     }
+    Ok(())
 }
 
 /// A value with four decimals, or nothing (a CSV cell).

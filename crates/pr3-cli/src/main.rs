@@ -190,9 +190,34 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        // The reader of stdout went away (`pr3 eval | head -1`): what it wanted it
+        // has, as for any tool of a pipeline.
+        Err(e) if is_broken_pipe(&e) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE
         }
+    }
+}
+
+fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|cause| {
+        cause.downcast_ref::<std::io::Error>().is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::is_broken_pipe;
+    use anyhow::Context;
+    use std::io::{Error, ErrorKind};
+
+    #[test]
+    fn a_broken_pipe_under_context_is_recognised_and_other_errors_are_not() {
+        let closed: anyhow::Result<()> = Err(Error::from(ErrorKind::BrokenPipe)).context("cannot write the table");
+        assert!(is_broken_pipe(&closed.unwrap_err()));
+        let missing: anyhow::Result<()> = Err(Error::from(ErrorKind::NotFound)).context("cannot read the model");
+        assert!(!is_broken_pipe(&missing.unwrap_err()));
+        assert!(!is_broken_pipe(&anyhow::anyhow!("training failed")));
     }
 }
