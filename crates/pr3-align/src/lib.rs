@@ -18,6 +18,7 @@ mod pyramid;
 mod reference;
 mod score;
 mod search;
+mod slide;
 mod template;
 
 pub use ambiguity::{angle_from_asymmetry_for, angle_weight_for, rotation_ambiguity, RotationAmbiguity};

@@ -5,7 +5,8 @@ use crate::pyramid::{resized, Features, Plane, Pyramid};
 use crate::score::{score_continuous, score_lattice, LatticeOffsets};
 use crate::template::{ParallaxModel, Template};
 use image::RgbImage;
-use pr3_types::{angle_error_deg, ImagePose};
+use crate::slide::{slide, take_if_better};
+use pr3_types::{angle_error_deg, ImagePose, METRIC_SCALE, SUCCESS_THRESHOLD};
 use serde::{Deserialize, Serialize};
 
 /// Which angles the coarsest level tries.
@@ -102,6 +103,14 @@ pub struct Acceptance {
     /// under 0.10 (bench/RESULTS.md).
     #[serde(default = "default_min_twin_margin")]
     pub min_twin_margin: f64,
+    /// The least [`Alignment::position_margin`]: below it the template slid along the
+    /// object as far as a failure's distance explains the image about as well (a
+    /// block with an end under a bar, or a bar's straight edges taken for the
+    /// block's). Chosen on the dev objects' val splits: jenga's two slid poses that
+    /// the score does not flag lie at −0.018 and 0.008, its correct poses at 0.039
+    /// and up (bench/RESULTS.md).
+    #[serde(default = "default_min_position_margin")]
+    pub min_position_margin: f64,
 }
 
 fn default_min_part_score() -> f64 {
@@ -112,6 +121,10 @@ fn default_min_twin_margin() -> f64 {
     0.03
 }
 
+fn default_min_position_margin() -> f64 {
+    0.025
+}
+
 impl Default for Acceptance {
     fn default() -> Self {
         Self {
@@ -119,6 +132,7 @@ impl Default for Acceptance {
             min_angle_margin: 0.02,
             min_part_score: default_min_part_score(),
             min_twin_margin: default_min_twin_margin(),
+            min_position_margin: default_min_position_margin(),
         }
     }
 }
@@ -137,6 +151,9 @@ pub enum Doubt {
     /// The object turned a half turn, wherever that fits best, matches nearly as
     /// well: head and tail are not told apart.
     HalfTurnTwin,
+    /// The object slid along itself, as far as a failure's distance or farther,
+    /// matches nearly as well: the image hardly tells where along it the object is.
+    AmbiguousPosition,
 }
 
 impl Doubt {
@@ -147,6 +164,7 @@ impl Doubt {
             Self::AnglePartUnseen => "angle_part_unseen",
             Self::AmbiguousAngle => "ambiguous_angle",
             Self::HalfTurnTwin => "half_turn_twin",
+            Self::AmbiguousPosition => "ambiguous_position",
         }
     }
 
@@ -174,6 +192,12 @@ impl Doubt {
                  (at least {:+.3} accepted); head and tail are not told apart",
                 found.twin_margin.unwrap_or_default(),
                 accept.min_twin_margin
+            ),
+            Self::AmbiguousPosition => format!(
+                "doubtful position: the object slid along itself scores {:+.3} against it (at least {:+.3} accepted); \
+                 the image hardly tells where along the object it stands (an end hidden, most likely)",
+                found.position_margin.unwrap_or_default(),
+                accept.min_position_margin
             ),
         }
     }
@@ -235,6 +259,12 @@ pub struct Alignment {
     /// The asymmetric part's own score at the pose, in [0, 1], where it decided the
     /// angle (`AlignConfig::angle_from_asymmetry`; measured by [`align_judged`]).
     pub part_score: Option<f64>,
+    /// `score` less the best score of the template at the same angle slid, along the
+    /// direction in which the score falls slowest, as far as a failure's distance
+    /// (the success threshold) or farther, up to the object's radius: how clearly the
+    /// image tells this position from one slid along the object (a block whose end
+    /// is hidden). Measured by [`align_judged`].
+    pub position_margin: Option<f64>,
 }
 
 impl Alignment {
@@ -249,6 +279,8 @@ impl Alignment {
             Some(Doubt::AmbiguousAngle)
         } else if self.twin_margin.is_some_and(|m| m < accept.min_twin_margin) {
             Some(Doubt::HalfTurnTwin)
+        } else if self.position_margin.is_some_and(|m| m < accept.min_position_margin) {
+            Some(Doubt::AmbiguousPosition)
         } else {
             None
         }
@@ -303,6 +335,10 @@ fn align_with(template: &Template, image: &RgbImage, prior: &ImagePose, cfg: &Al
         }
     }
     let plane = pyramid.level(template.finest);
+    let scale = f64::from(1u32 << template.finest);
+    // A rival must stand where it would be a failure, were it the truth.
+    let slide_min_px = SUCCESS_THRESHOLD * f64::from(native.0) / f64::from(METRIC_SCALE.0);
+    let best = take_if_better(template, plane, &best, &slide(template, &pyramid, &best, slide_min_px));
     let (best, angle_margin, part_score, twin_margin) = match template.asymmetric().filter(|_| cfg.angle_from_asymmetry)
     {
         Some(part) => {
@@ -317,9 +353,9 @@ fn align_with(template: &Template, image: &RgbImage, prior: &ImagePose, cfg: &Al
             (best, margin, None, twin)
         }
     };
-    let scale = f64::from(1u32 << template.finest);
+    let position_margin = judge.then(|| f64::from(slide(template, &pyramid, &best, slide_min_px).margin()));
     let pose = ImagePose::new(best.u * scale, best.v * scale, best.theta).rescaled(native, own);
-    Alignment { pose, score: f64::from(best.score), angle_margin, part_score, twin_margin }
+    Alignment { pose, score: f64::from(best.score), angle_margin, part_score, twin_margin, position_margin }
 }
 
 /// How far the half-turn twin's angle may lie from exactly half a turn, degrees
@@ -510,3 +546,4 @@ pub(crate) fn refine_axes(
     }
     Candidate { u: p[0], v: p[1], theta: p[2], score: best }
 }
+

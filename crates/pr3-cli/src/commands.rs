@@ -231,6 +231,7 @@ pub fn eval(
             "angle_margin",
             "part_score",
             "twin_margin",
+            "position_margin",
             "doubt",
         ])?;
         for (item, est, e) in &report.items {
@@ -250,6 +251,7 @@ pub fn eval(
                 fixed4(est.alignment.and_then(|a| a.angle_margin)),
                 fixed4(est.alignment.and_then(|a| a.part_score)),
                 fixed4(est.alignment.and_then(|a| a.twin_margin)),
+                fixed4(est.alignment.and_then(|a| a.position_margin)),
                 est.doubt.map(|d| d.as_str().to_owned()).unwrap_or_default(),
             ])?;
         }
@@ -275,11 +277,12 @@ pub fn eval(
 /// metrics of the rest: what a cell that moves only on accepted poses would see.
 fn print_acceptance(report: &EvalReport, accept: &Acceptance) -> std::io::Result<()> {
     let count = |d: Doubt| report.items.iter().filter(|(_, e, _)| e.doubt == Some(d)).count();
-    let (low, unseen, ambiguous, twin) = (
+    let (low, unseen, ambiguous, twin, slid) = (
         count(Doubt::LowScore),
         count(Doubt::AnglePartUnseen),
         count(Doubt::AmbiguousAngle),
         count(Doubt::HalfTurnTwin),
+        count(Doubt::AmbiguousPosition),
     );
     let accepted: Vec<PoseErrors> =
         report.items.iter().filter(|(_, e, _)| e.doubt.is_none()).map(|(_, _, x)| *x).collect();
@@ -298,11 +301,13 @@ fn print_acceptance(report: &EvalReport, accept: &Acceptance) -> std::io::Result
     };
     write!(
         std::io::stdout(),
-        "doubtful: {} of {} (score < {:.2}: {low}{part}, angle margin < {:.3}: {ambiguous}{twin}; {failures_refused} of them failures)",
+        "doubtful: {} of {} (score < {:.2}: {low}{part}, angle margin < {:.3}: {ambiguous}{twin}, \
+         position margin < {:.3}: {slid}; {failures_refused} of them failures)",
         report.items.iter().filter(|(_, e, _)| e.doubt.is_some()).count(),
         report.items.len(),
         accept.min_score,
         accept.min_angle_margin,
+        accept.min_position_margin,
     )?;
     match PoseMetrics::aggregate(&accepted) {
         Some(a) => writeln!(

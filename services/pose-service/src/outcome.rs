@@ -38,7 +38,9 @@ pub fn judge(
     if let Some(doubt) = estimate.doubt {
         let outcome = match doubt {
             Doubt::LowScore => Outcome::NotFound,
-            Doubt::AnglePartUnseen | Doubt::AmbiguousAngle | Doubt::HalfTurnTwin => Outcome::Ambiguous,
+            Doubt::AnglePartUnseen | Doubt::AmbiguousAngle | Doubt::HalfTurnTwin | Doubt::AmbiguousPosition => {
+                Outcome::Ambiguous
+            }
         };
         return (outcome, doubt.explain(&found, accept));
     }
@@ -75,7 +77,8 @@ mod tests {
 
     fn aligned(score: f64, margin: f64) -> Estimate {
         let pose = ImagePose::new(100.0, 80.0, 350.0);
-        let alignment = Alignment { pose, score, angle_margin: Some(margin), part_score: None, twin_margin: None };
+        let alignment =
+            Alignment { pose, score, angle_margin: Some(margin), part_score: None, twin_margin: None, position_margin: None };
         Estimate { pose, network: pose, alignment: Some(alignment), doubt: alignment.doubt(&Acceptance::default()) }
     }
 
