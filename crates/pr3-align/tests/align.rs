@@ -492,3 +492,41 @@ fn the_asymmetric_part_stands_at_the_height_of_the_keypoints_on_it() {
     assert!((heights.parallax_of(0.08) - 0.03 / 1.32).abs() < 1e-12);
     assert_eq!(asymmetric_part_height(&template, &[body, outside], &heights), None);
 }
+
+/// A wooden block 100 × 30 px, alike after a half turn (its colour depends on the
+/// distance from its long axis only), and `extension` px more of the same wood
+/// beyond either end, as two bars of it lying on the ends would look.
+fn block(pose: ImagePose, extension: f64) -> (RgbImage, GrayImage) {
+    paint_object(pose, |a, b, _| {
+        let across = b.abs() / 15.0;
+        let on = a.abs() <= 50.0 + extension && b.abs() <= 15.0;
+        on.then_some([200.0 - 40.0 * across, 150.0 - 30.0 * across, 90.0])
+    })
+}
+
+#[test]
+fn a_pose_slid_along_a_block_is_taken_back_and_one_the_image_cannot_place_is_doubtful() {
+    use pr3_align::{align_judged, Doubt};
+    let cfg = AlignConfig::default();
+    let annotated = ImagePose::new(150.0, 110.0, 20.0);
+    let (image, mask) = block(annotated, 0.0);
+    let template = Template::new(&image, &mask, annotated, 2, &cfg).expect("template builds");
+    let truth = ImagePose::new(165.0, 125.0, 110.0);
+    let (s, c) = truth.theta_deg.to_radians().sin_cos();
+    // 40 px along the block, and a window too narrow to reach its middle: the
+    // window's best pose has the template's end on the block's middle.
+    let prior = ImagePose::new(truth.u + 40.0 * c, truth.v - 40.0 * s, truth.theta_deg);
+    let narrow = AlignConfig { search_radius_px: 6.0, global_below: None, ..cfg };
+    let (image, _) = block(truth, 0.0);
+    let found = align_judged(&template, &image, &prior, &narrow);
+    let off = |p: &ImagePose| (p.u - truth.u).hypot(p.v - truth.v);
+    assert!(off(&found.pose) < 1.0 && angle_error_deg(found.pose.theta_deg, truth.theta_deg, 2) < 1.0, "{found:?}");
+    assert!(found.position_margin.is_some_and(|m| m > 2.0 * cfg.accept.min_position_margin), "both ends in view: {found:?}");
+    assert_eq!(found.doubt(&cfg.accept), None);
+    // The same wood continued beyond both ends: nothing in the image says where
+    // along it the block is.
+    let (longer, _) = block(truth, 20.0);
+    let found = align_judged(&template, &longer, &truth, &cfg);
+    assert!(found.position_margin.is_some_and(|m| m < cfg.accept.min_position_margin), "{found:?}");
+    assert_eq!(found.doubt(&cfg.accept), Some(Doubt::AmbiguousPosition), "{found:?}");
+}
