@@ -338,7 +338,9 @@ fn align_with(template: &Template, image: &RgbImage, prior: &ImagePose, cfg: &Al
     let scale = f64::from(1u32 << template.finest);
     // A rival must stand where it would be a failure, were it the truth.
     let slide_min_px = SUCCESS_THRESHOLD * f64::from(native.0) / f64::from(METRIC_SCALE.0);
-    let best = take_if_better(template, plane, &best, &slide(template, &pyramid, &best, slide_min_px));
+    let slid_from = best;
+    let slid = slide(template, &pyramid, &slid_from, slide_min_px);
+    let best = take_if_better(template, plane, &best, &slid);
     let (best, angle_margin, part_score, twin_margin) = match template.asymmetric().filter(|_| cfg.angle_from_asymmetry)
     {
         Some(part) => {
@@ -353,7 +355,12 @@ fn align_with(template: &Template, image: &RgbImage, prior: &ImagePose, cfg: &Al
             (best, margin, None, twin)
         }
     };
-    let position_margin = judge.then(|| f64::from(slide(template, &pyramid, &best, slide_min_px).margin()));
+    // The slide's margin holds where neither it nor the angle moved the pose.
+    let unmoved = (best.u, best.v, best.theta) == (slid_from.u, slid_from.v, slid_from.theta);
+    let position_margin = judge.then(|| {
+        let slid = if unmoved { slid } else { slide(template, &pyramid, &best, slide_min_px) };
+        f64::from(slid.margin())
+    });
     let pose = ImagePose::new(best.u * scale, best.v * scale, best.theta).rescaled(native, own);
     Alignment { pose, score: f64::from(best.score), angle_margin, part_score, twin_margin, position_margin }
 }

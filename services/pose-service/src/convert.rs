@@ -108,6 +108,8 @@ impl From<PoseAnswer> for proto::EstimatePoseResponse {
             angle_margin: alignment.and_then(|a| a.angle_margin),
             part_score: alignment.and_then(|a| a.part_score),
             batch_size: answer.batch_size as u32,
+            twin_margin: alignment.and_then(|a| a.twin_margin),
+            position_margin: alignment.and_then(|a| a.position_margin),
         }
     }
 }
