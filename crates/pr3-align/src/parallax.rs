@@ -64,13 +64,7 @@ pub fn fit_parallax(
         }
         progress(i + 1, images.len());
     }
-    let local = AlignConfig {
-        search_radius_px: 24.0,
-        angles: AngleSearch::Around { half_range_deg: 8.0 },
-        candidates: 3,
-        global_below: None,
-        ..*cfg
-    };
+    let local = local_search(cfg);
     let mean_score = |t: &Template| {
         let total: f64 = starts.iter().map(|(_, image, pose)| align(t, image, pose, &local).score).sum();
         total / starts.len().max(1) as f64
@@ -115,6 +109,18 @@ pub fn fit_parallax(
     let fitted = flat.with_parallax(model);
     let aligned = starts.iter().map(|&(i, image, pose)| (i, align(&fitted, image, &pose, &local).pose)).collect();
     ParallaxFit { model, used: starts.len(), given: images.len(), score_flat, score_fitted, aligned, reference: None }
+}
+
+/// The search that re-aligns an image whose pose is known to a few pixels and
+/// degrees.
+fn local_search(cfg: &AlignConfig) -> AlignConfig {
+    AlignConfig {
+        search_radius_px: 24.0,
+        angles: AngleSearch::Around { half_range_deg: 8.0 },
+        candidates: 3,
+        global_below: None,
+        ..*cfg
+    }
 }
 
 /// The maximum of the least-squares quadratic a + b·x + c·y + d·x² + e·xy + f·y²

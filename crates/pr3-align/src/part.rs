@@ -25,7 +25,8 @@ pub(crate) fn angle_from_part(
     let theta0 = template.pose.theta_deg;
     let mut parallax = template.parallax_at(k, best.u, best.v);
     if let Some(offset) = template.parallax.asymmetric_offset {
-        parallax = Parallax { offset: offset as f32, gamma: [0.0; 2], ..parallax };
+        // The part (a handle) stands at its own height, its ring with it.
+        parallax = Parallax { offset: offset as f32, gamma: [0.0; 2], silhouette: None, ..parallax };
     }
     let part_score = |t: f64| score_continuous(part, plane, best.u, best.v, t - theta0, &parallax);
     let period = 360.0 / f64::from(template.symmetry_order);

@@ -28,7 +28,7 @@
 //! bench/RESULTS.md.)
 
 use crate::pyramid::{resized, Pyramid};
-use crate::template::{Template, TemplatePoint};
+use crate::template::{Silhouette, Template, TemplatePoint};
 use image::RgbImage;
 use pr3_types::ImagePose;
 use serde::{Deserialize, Serialize};
@@ -137,6 +137,20 @@ const MIN_PROMINENCE: f64 = 0.05;
 /// Fits the offset for `template` (with its fitted γ, any offset ignored) from
 /// `images` at the poses `template` aligned them to. `None` when no cell's height
 /// could be fitted (too few images off the optical axis, or no structure).
+/// Where the outline stands, for an offset fitted with `fit`: where the fitted
+/// cells are one face at the object's top ([`Anchor::Top`]: a block's upper face,
+/// a mug's rim), that face's edge is the outline on the side facing away from the
+/// image centre, at the top; the rest of it stays at the appearance's height (the
+/// foot, where an upright wall meets the platform and what the camera sees on the
+/// side facing it, cost jenga's val split 0.46 → 0.57° of angle there). Where the
+/// cells spread over the body (a duck, a lumpy solid), its widest contour, which is
+/// the outline, lies somewhere on it: `None`, the outline at the appearance's height
+/// (set at the duck's top it pulled its poses toward the centre by 0.6 % of their
+/// distance: bench/RESULTS.md).
+pub fn silhouette_for(fit: &ReferenceFit) -> Option<Silhouette> {
+    (fit.anchor == Anchor::Top).then_some(Silhouette { outward: fit.top_parallax, inward: fit.offset })
+}
+
 pub fn fit_reference_offset(
     template: &Template,
     images: &[(&RgbImage, ImagePose)],
@@ -161,7 +175,7 @@ pub fn fit_reference_offset(
                 let delta = f64::from(j as i32 - STEPS) * STEP;
                 let samples = cell.iter().map(|&i| {
                     let p = &level.points[i];
-                    let (px, py) = parallax.displacement(p);
+                    let (px, py) = parallax.displacement(p, (c as f32, s as f32));
                     let (dx, dy) = (f64::from(p.dx), f64::from(p.dy));
                     let x = u + c * dx + s * dy + f64::from(px) + f64::from(parallax.from_centre.0) * delta;
                     let y = v - s * dx + c * dy + f64::from(py) + f64::from(parallax.from_centre.1) * delta;

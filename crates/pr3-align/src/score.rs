@@ -62,15 +62,34 @@ pub(crate) struct Parallax {
     pub gamma: [f32; 2],
     /// The whole appearance's height (`ParallaxModel::offset`).
     pub offset: f32,
+    /// The silhouette's heights facing away from and toward the image centre
+    /// (`ParallaxModel::silhouette`).
+    pub silhouette: Option<(f32, f32)>,
 }
 
 impl Parallax {
+    /// Where point `p` of a template turned by (cos, sin) appears, relative to where
+    /// the flat template has it.
     #[inline]
-    pub(crate) fn displacement(&self, p: &TemplatePoint) -> (f32, f32) {
-        // Ring points are platform beside the silhouette: they stay where the flat
-        // template has them (measured: letting them follow γ·o as well costs the
-        // duck 1.5 % SR and 2.8° AAE).
-        let h = self.offset + if p.ring { 0.0 } else { self.gamma[0] * p.dx + self.gamma[1] * p.dy };
+    pub(crate) fn displacement(&self, p: &TemplatePoint, (cos, sin): (f32, f32)) -> (f32, f32) {
+        // Ring points are platform beside the silhouette: they do not follow γ·o
+        // (measured: letting them do so costs the duck 1.5 % SR and 2.8° AAE), but
+        // the silhouette's height on the side their normal faces, where it is known.
+        let h = if p.ring {
+            match self.silhouette {
+                Some((outward, inward)) => {
+                    let (nx, ny) = (cos * p.normal[0] + sin * p.normal[1], -sin * p.normal[0] + cos * p.normal[1]);
+                    if nx * self.from_centre.0 + ny * self.from_centre.1 > 0.0 {
+                        outward
+                    } else {
+                        inward
+                    }
+                }
+                None => self.offset,
+            }
+        } else {
+            self.offset + self.gamma[0] * p.dx + self.gamma[1] * p.dy
+        };
         (self.from_centre.0 * h, self.from_centre.1 * h)
     }
 }
@@ -96,7 +115,7 @@ impl LatticeOffsets {
             .map(|p| {
                 // A lattice position sits at a pixel centre, so the sample lies in
                 // pixel x + round(offset).
-                let (px, py) = parallax.displacement(p);
+                let (px, py) = parallax.displacement(p, (c, s));
                 let ox = c * p.dx + s * p.dy + px;
                 let oy = -s * p.dx + c * p.dy + py;
                 ((ox + 0.5).floor() as isize, (oy + 0.5).floor() as isize)
@@ -189,9 +208,38 @@ impl<'a> Placement<'a> {
     /// The plane's features under point `p`, bilinear.
     #[inline]
     pub(crate) fn sample(&self, plane: &Plane, p: &TemplatePoint) -> [f32; 4] {
-        let (px, py) = self.parallax.displacement(p);
+        let (px, py) = self.parallax.displacement(p, (self.cos, self.sin));
         let x = self.u + self.cos * p.dx + self.sin * p.dy + px;
         let y = self.v - self.sin * p.dx + self.cos * p.dy + py;
         plane.bilinear(x, y)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ring_point(normal: [f32; 2]) -> TemplatePoint {
+        TemplatePoint { dx: 10.0, dy: 0.0, value: [0.0; 3], weight: 1.0, ring: true, normal }
+    }
+
+    #[test]
+    fn the_ring_follows_the_silhouette_side_its_normal_faces_as_the_template_turns() {
+        // The object 100 px right of the image centre.
+        let parallax =
+            Parallax { from_centre: (100.0, 0.0), gamma: [1e-3, 0.0], offset: 0.01, silhouette: Some((0.03, 0.01)) };
+        let unturned = (1.0, 0.0);
+        // Normal +x faces away from the centre: the top's height; −x toward it.
+        assert_eq!(parallax.displacement(&ring_point([1.0, 0.0]), unturned), (3.0, 0.0));
+        assert_eq!(parallax.displacement(&ring_point([-1.0, 0.0]), unturned), (1.0, 0.0));
+        // Turned a half turn (cos −1, sin 0), the +x normal faces the centre.
+        assert_eq!(parallax.displacement(&ring_point([1.0, 0.0]), (-1.0, 0.0)), (1.0, 0.0));
+        // Without a silhouette the ring stands at the offset, without γ·o.
+        let flat = Parallax { silhouette: None, ..parallax };
+        assert_eq!(flat.displacement(&ring_point([1.0, 0.0]), unturned), (1.0, 0.0));
+        // The object's own points follow offset + γ·o whatever their normal.
+        let own = TemplatePoint { ring: false, normal: [0.0; 2], ..ring_point([0.0; 2]) };
+        let (x, y) = parallax.displacement(&own, unturned);
+        assert!((x - 2.0).abs() < 1e-6 && y == 0.0, "{x} {y}");
     }
 }

@@ -32,6 +32,9 @@ pub struct TemplatePoint {
     pub weight: f32,
     /// A point of the ring just outside the mask (the platform), not of the object.
     pub ring: bool,
+    /// For a ring point, the silhouette's outward unit normal there (level frame,
+    /// at the annotated angle); zero for the object's own points.
+    pub normal: [f32; 2],
 }
 
 /// A pie slice of a level's points around the reference point, correlated on its
@@ -105,6 +108,24 @@ pub struct ParallaxModel {
     /// (`crate::asymmetric_part_height`). `None`: the part follows the model.
     #[serde(default)]
     pub asymmetric_offset: Option<f64>,
+    /// Where the silhouette stands, for the ring points; `None`: at `offset`, like
+    /// the appearance as a whole.
+    #[serde(default)]
+    pub silhouette: Option<Silhouette>,
+}
+
+/// The heights of an object's silhouette above the reference point (parallax
+/// heights, like [`ParallaxModel::offset`]). Off the optical axis the camera sees
+/// an object with upright walls displaced outward at its top and at its foot on
+/// the side facing the image centre: its outline there is the foot's, on the side
+/// facing away the top's, and it is wider than the annotated view's by the
+/// difference. The ring just outside the mask follows the side its normal faces.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Silhouette {
+    /// Where the outline's normal points away from the image centre.
+    pub outward: f64,
+    /// Where it points toward the image centre.
+    pub inward: f64,
 }
 
 #[derive(Deserialize)]
@@ -227,6 +248,7 @@ impl Template {
             from_centre: ((u - centre.0) as f32, (v - centre.1) as f32),
             gamma: self.parallax.gamma.map(|g| (g / scale) as f32),
             offset: self.parallax.offset as f32,
+            silhouette: self.parallax.silhouette.map(|s| (s.outward as f32, s.inward as f32)),
         }
     }
 
@@ -278,6 +300,28 @@ fn angular_change(plane: &Plane, reference: (f64, f64), (x, y): (usize, usize), 
     let (plus, minus) = (at(1.0 / r), at(-1.0 / r));
     let channel = [1.0, 1.0, intensity_weight];
     (0..3).map(|c| f64::from(channel[c] * (plus[c] - minus[c]).abs())).sum()
+}
+
+/// The unit vector from the mask's covered neighbours of (x, y) toward (x, y):
+/// the silhouette's outward normal at a ring pixel.
+fn outward_normal(plane: &Plane, x: usize, y: usize) -> [f32; 2] {
+    let (mut gx, mut gy) = (0.0f32, 0.0f32);
+    for dy in -1isize..=1 {
+        for dx in -1isize..=1 {
+            let (nx, ny) = (x as isize + dx, y as isize + dy);
+            if nx >= 0 && ny >= 0 && (nx as usize) < plane.width && (ny as usize) < plane.height {
+                let coverage = plane.data[ny as usize * plane.width + nx as usize][3];
+                gx -= coverage * dx as f32;
+                gy -= coverage * dy as f32;
+            }
+        }
+    }
+    let norm = gx.hypot(gy);
+    if norm > 0.0 {
+        [gx / norm, gy / norm]
+    } else {
+        [0.0; 2]
+    }
 }
 
 /// The pixels of `plane` inside the template's mask (coverage ≥ 0.95) and, with
@@ -444,6 +488,7 @@ fn normalised_level(
         channel_weights[2] *= intensity_weight;
         for &(x, y, ring, wt) in &members {
             let p = plane.data[y * w + x];
+            let normal = if ring { outward_normal(plane, x, y) } else { [0.0; 2] };
             let value =
                 std::array::from_fn(|c| if norm[c] > 0.0 { wt * (p[c] - mean[c]) / norm[c].sqrt() } else { 0.0 });
             points.push(TemplatePoint {
@@ -452,6 +497,7 @@ fn normalised_level(
                 value,
                 weight: wt,
                 ring,
+                normal,
             });
         }
         let usable = members.len() >= 4 && channel_weights.iter().any(|&c| c > 0.0);

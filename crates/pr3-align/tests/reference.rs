@@ -2,7 +2,7 @@
 //! outward by its height unless the scene's heights anchor the template.
 
 use image::{GrayImage, Rgb, RgbImage};
-use pr3_align::{align, fit_parallax, fit_reference_offset, AlignConfig, Anchor, SceneHeights, Template};
+use pr3_align::{align, fit_parallax, fit_reference_offset, silhouette_for, AlignConfig, Anchor, SceneHeights, Template};
 use pr3_types::ImagePose;
 
 const W: u32 = 400;
@@ -132,6 +132,10 @@ fn a_flat_textured_patch_is_one_face_and_stands_at_the_top() {
     assert_eq!(fit.anchor, Anchor::Top, "one face: {fit:?}");
     let at_top = heights.top_parallax() - fit.highest_cell;
     assert!((fit.offset - at_top).abs() < 1e-12, "{fit:?}");
+    // The face's edge is the outline facing away from the centre; the rest of it
+    // stands where the appearance does.
+    let outline = silhouette_for(&fit).expect("a top face gives the outline's height");
+    assert_eq!((outline.outward, outline.inward), (heights.top_parallax(), fit.offset));
 }
 
 #[test]
@@ -154,6 +158,7 @@ fn cells_spread_over_the_body_stand_midway_between_platform_and_top() {
     let spread = (fit.highest_cell - fit.lowest_cell) / (fit.top_parallax - fit.platform_parallax);
     assert!(spread > 0.4, "the ramp's cells span much of the height: {spread:.2} ({fit:?})");
     assert_eq!(fit.anchor, Anchor::Middle, "{fit:?}");
+    assert_eq!(silhouette_for(&fit), None, "the widest contour lies somewhere on the body");
     assert!((fit.offset - 0.02).abs() < 0.004, "offset {:.4}, the ramp's middle 0.02: {fit:?}", fit.offset);
 }
 

@@ -5,7 +5,7 @@ use crate::progress::{Hooks, TrainEvent};
 use crate::TrainError;
 use image::RgbImage;
 use pr3_align::{
-    angle_from_asymmetry_for, angle_weight_for, asymmetric_part_height, fit_parallax, fit_reference_offset,
+    angle_from_asymmetry_for, angle_weight_for, asymmetric_part_height, fit_parallax, fit_reference_offset, silhouette_for,
     rotation_ambiguity, AlignConfig, Anchor, ParallaxFit, ParallaxModel, ReferenceFit, SceneHeights, Template,
 };
 use pr3_synth::dataset::read_image;
@@ -98,23 +98,24 @@ pub fn calibrate_parallax(
         hooks.note("parallax: no offset (switched off)");
         None
     };
-    let model = ParallaxModel {
-        offset: reference.as_ref().map_or(0.0, |r| r.offset),
-        asymmetric_offset: cfg.parallax.asymmetric_offset,
-        ..fit.model
+    let model = match &reference {
+        Some((_, model)) => ParallaxModel { asymmetric_offset: cfg.parallax.asymmetric_offset, ..*model },
+        None => ParallaxModel { asymmetric_offset: cfg.parallax.asymmetric_offset, ..fit.model },
     };
+    let reference = reference.map(|(r, _)| r);
     Ok((AlignConfig { parallax: model, ..*cfg }, Some(ParallaxFit { model, reference, ..fit })))
 }
 
-/// The parallax offset for `fit` from the scene's heights, reported; `None`, and
-/// why, where there is none to fit.
+/// The parallax offset for `fit` from the scene's heights, and with it where the
+/// outline stands (`pr3_align::silhouette_for`), reported; `None`, and why, where
+/// there is none to fit.
 fn fit_offset(
     hooks: Hooks<'_>,
     dataset: &Dataset,
     template: &Template,
     fit: &ParallaxFit,
     images: &[RgbImage],
-) -> Result<Option<ReferenceFit>, TrainError> {
+) -> Result<Option<(ReferenceFit, ParallaxModel)>, TrainError> {
     let Some(heights) = scene_heights(dataset)? else {
         hooks.note(
             "parallax: no offset (dataset.json gives no camera height, object height and reference point height): \
@@ -137,7 +138,15 @@ fn fit_offset(
          object top {:.4}, platform {:.4} from the reference point)",
         r.offset, r.cells_used, r.cells, r.lowest_cell, r.highest_cell, r.top_parallax, r.platform_parallax
     ));
-    Ok(Some(r))
+    let silhouette = silhouette_for(&r);
+    if let Some(s) = silhouette {
+        hooks.note(format!(
+            "parallax: the outline facing away from the image centre at the face's height, the object's top ({:.4})",
+            s.outward
+        ));
+    }
+    let model = ParallaxModel { offset: r.offset, silhouette, ..fit.model };
+    Ok(Some((r, model)))
 }
 
 /// Where the alignment decides the angle from the template's asymmetric part: that
