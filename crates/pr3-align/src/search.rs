@@ -3,9 +3,9 @@
 use crate::part::angle_from_part;
 use crate::pyramid::{resized, Features, Plane, Pyramid};
 use crate::score::{score_continuous, score_lattice, LatticeOffsets};
+use crate::slide::{slide, take_if_better};
 use crate::template::{ParallaxModel, Template};
 use image::RgbImage;
-use crate::slide::{slide, take_if_better};
 use pr3_types::{angle_error_deg, ImagePose, METRIC_SCALE, SUCCESS_THRESHOLD};
 use serde::{Deserialize, Serialize};
 
@@ -553,4 +553,3 @@ pub(crate) fn refine_axes(
     }
     Candidate { u: p[0], v: p[1], theta: p[2], score: best }
 }
-

@@ -43,9 +43,8 @@ pub(crate) fn slide(template: &Template, pyramid: &Pyramid, best: &Candidate, mi
     let plane = pyramid.level(k);
     let theta0 = template.pose.theta_deg;
     let down = 0.5f64.powi((k - template.finest) as i32);
-    let score = |u: f64, v: f64| {
-        score_continuous(level, plane, u, v, best.theta - theta0, &template.parallax_at(k, u, v))
-    };
+    let score =
+        |u: f64, v: f64| score_continuous(level, plane, u, v, best.theta - theta0, &template.parallax_at(k, u, v));
     let (u0, v0) = (best.u * down, best.v * down);
     let own_score = score(u0, v0);
     let (dx, dy) = flattest_direction(u0, v0, own_score, score);
@@ -74,9 +73,8 @@ pub(crate) fn take_if_better(template: &Template, plane: &Plane, best: &Candidat
     let k = template.finest;
     let level = template.level(k);
     let theta0 = template.pose.theta_deg;
-    let score = |u: f64, v: f64, t: f64| {
-        score_continuous(level, plane, u, v, t - theta0, &template.parallax_at(k, u, v))
-    };
+    let score =
+        |u: f64, v: f64, t: f64| score_continuous(level, plane, u, v, t - theta0, &template.parallax_at(k, u, v));
     let start = Candidate { score: score(slide.rival.u, slide.rival.v, slide.rival.theta), ..slide.rival };
     let moved = refine_axes(&start, [0.5, 0.5, 0.5 * level.angle_step_deg], &[0, 1, 2], score);
     if moved.score > best.score {

@@ -521,7 +521,10 @@ fn a_pose_slid_along_a_block_is_taken_back_and_one_the_image_cannot_place_is_dou
     let found = align_judged(&template, &image, &prior, &narrow);
     let off = |p: &ImagePose| (p.u - truth.u).hypot(p.v - truth.v);
     assert!(off(&found.pose) < 1.0 && angle_error_deg(found.pose.theta_deg, truth.theta_deg, 2) < 1.0, "{found:?}");
-    assert!(found.position_margin.is_some_and(|m| m > 2.0 * cfg.accept.min_position_margin), "both ends in view: {found:?}");
+    assert!(
+        found.position_margin.is_some_and(|m| m > 2.0 * cfg.accept.min_position_margin),
+        "both ends in view: {found:?}"
+    );
     assert_eq!(found.doubt(&cfg.accept), None);
     // The same wood continued beyond both ends: nothing in the image says where
     // along it the block is.

@@ -5,8 +5,9 @@ use crate::progress::{Hooks, TrainEvent};
 use crate::TrainError;
 use image::RgbImage;
 use pr3_align::{
-    angle_from_asymmetry_for, angle_weight_for, asymmetric_part_height, fit_parallax, fit_reference_offset, silhouette_for,
-    rotation_ambiguity, AlignConfig, Anchor, ParallaxFit, ParallaxModel, ReferenceFit, SceneHeights, Template,
+    angle_from_asymmetry_for, angle_weight_for, asymmetric_part_height, fit_parallax, fit_reference_offset,
+    rotation_ambiguity, silhouette_for, AlignConfig, Anchor, ParallaxFit, ParallaxModel, ReferenceFit, SceneHeights,
+    Template,
 };
 use pr3_synth::dataset::read_image;
 use pr3_synth::Dataset;

@@ -77,8 +77,14 @@ mod tests {
 
     fn aligned(score: f64, margin: f64) -> Estimate {
         let pose = ImagePose::new(100.0, 80.0, 350.0);
-        let alignment =
-            Alignment { pose, score, angle_margin: Some(margin), part_score: None, twin_margin: None, position_margin: None };
+        let alignment = Alignment {
+            pose,
+            score,
+            angle_margin: Some(margin),
+            part_score: None,
+            twin_margin: None,
+            position_margin: None,
+        };
         Estimate { pose, network: pose, alignment: Some(alignment), doubt: alignment.doubt(&Acceptance::default()) }
     }
 
