@@ -506,7 +506,7 @@ fn refine_lattice(template: &Template, plane: &Plane, k: usize, c: &Candidate, p
 }
 
 /// Sub-pixel, sub-step refinement on the finest level.
-fn refine_continuous(template: &Template, plane: &Plane, k: usize, c: &Candidate) -> Candidate {
+pub(crate) fn refine_continuous(template: &Template, plane: &Plane, k: usize, c: &Candidate) -> Candidate {
     let level = template.level(k);
     let theta0 = template.pose.theta_deg;
     let score =

@@ -11,7 +11,7 @@
 
 use crate::pyramid::{Plane, Pyramid};
 use crate::score::score_continuous;
-use crate::search::{refine_axes, Candidate};
+use crate::search::{refine_continuous, Candidate};
 use crate::template::Template;
 use nalgebra::{Matrix2, SymmetricEigen};
 
@@ -70,13 +70,7 @@ pub(crate) fn take_if_better(template: &Template, plane: &Plane, best: &Candidat
     if slide.margin() >= 0.0 {
         return *best;
     }
-    let k = template.finest;
-    let level = template.level(k);
-    let theta0 = template.pose.theta_deg;
-    let score =
-        |u: f64, v: f64, t: f64| score_continuous(level, plane, u, v, t - theta0, &template.parallax_at(k, u, v));
-    let start = Candidate { score: score(slide.rival.u, slide.rival.v, slide.rival.theta), ..slide.rival };
-    let moved = refine_axes(&start, [0.5, 0.5, 0.5 * level.angle_step_deg], &[0, 1, 2], score);
+    let moved = refine_continuous(template, plane, template.finest, &slide.rival);
     if moved.score > best.score {
         moved
     } else {
