@@ -7,6 +7,7 @@ use crate::slide::{slide, take_if_better};
 use crate::template::{ParallaxModel, Template};
 use image::RgbImage;
 use pr3_types::{angle_error_deg, ImagePose, METRIC_SCALE, SUCCESS_THRESHOLD};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// Which angles the coarsest level tries.
@@ -349,9 +350,13 @@ fn align_with(template: &Template, image: &RgbImage, prior: &ImagePose, cfg: &Al
             (best, judged.map(|j| f64::from(j.margin)), judged.map(|j| f64::from(j.score)), None)
         }
         None => {
-            let margin = judge.then(|| f64::from(best.score - best_rival(template, plane, &best)));
-            let twin = (judge && template.symmetry_order % 2 == 1)
-                .then(|| f64::from(best.score - half_turn_twin(template, &pyramid, &best, cfg)));
+            let (margin, twin) = rayon::join(
+                || judge.then(|| f64::from(best.score - best_rival(template, plane, &best))),
+                || {
+                    (judge && template.symmetry_order % 2 == 1)
+                        .then(|| f64::from(best.score - half_turn_twin(template, &pyramid, &best, cfg)))
+                },
+            );
             (best, margin, None, twin)
         }
     };
@@ -396,28 +401,28 @@ fn best_rival(template: &Template, plane: &Plane, best: &Candidate) -> f32 {
     let period = 360.0 / f64::from(template.symmetry_order);
     let n = (period / (4.0 * level.angle_step_deg)).ceil() as usize;
     (0..n)
+        .into_par_iter()
         .map(|j| best.theta + j as f64 * period / n as f64)
         .filter(|&theta| angle_error_deg(theta, best.theta, template.symmetry_order) >= MARGIN_TURN_DEG)
         .map(|theta| score_continuous(level, plane, best.u, best.v, theta - template.pose.theta_deg, &parallax))
-        .fold(-1.0, f32::max)
+        .reduce(|| -1.0, f32::max)
 }
 
 fn search(template: &Template, pyramid: &Pyramid, prior: &ImagePose, cfg: &AlignConfig) -> Candidate {
     let mut candidates = coarse(template, pyramid, prior, cfg);
     for k in (template.finest..template.coarsest).rev() {
         let previous_step = template.level(k + 1).angle_step_deg;
-        for c in &mut candidates {
-            *c = refine_lattice(template, pyramid.level(k), k, c, previous_step);
-        }
+        candidates.par_iter_mut().for_each(|c| *c = refine_lattice(template, pyramid.level(k), k, c, previous_step));
         candidates.sort_by(|a, b| b.score.total_cmp(&a.score));
         // Halve the field at each level, but keep a runner-up until the finest one.
         let keep = (candidates.len().div_ceil(2)).max(2.min(candidates.len()));
         candidates.truncate(keep);
     }
     let k = template.finest;
-    candidates
-        .iter()
-        .map(|c| refine_continuous(template, pyramid.level(k), k, c))
+    let refined: Vec<Candidate> = candidates.par_iter().map(|c| refine_continuous(template, pyramid.level(k), k, c)).collect();
+    // Serially, so that a tie goes to the same candidate as with one thread.
+    refined
+        .into_iter()
         .max_by(|a, b| a.score.total_cmp(&b.score))
         .expect("the coarse search yields at least one candidate")
 }
@@ -449,16 +454,23 @@ fn coarse(template: &Template, pyramid: &Pyramid, prior: &ImagePose, cfg: &Align
     let (xs, ys) = (range(prior.u * scale, plane.width), range(prior.v * scale, plane.height));
     // Parallax at the coarsest level is under a pixel or so: the prior's is enough.
     let parallax = template.parallax_at(k, prior.u * scale, prior.v * scale);
-    let mut all = Vec::new();
-    for &theta in &angles {
-        let offsets = LatticeOffsets::new(level, theta - template.pose.theta_deg, plane.width, &parallax);
-        for y in ys.clone() {
-            for x in xs.clone() {
-                let score = score_lattice(level, plane, &offsets, x, y);
-                all.push(Candidate { u: x as f64 + 0.5, v: y as f64 + 0.5, theta, score });
+    // The angles in parallel, each one's placements collected in the serial order,
+    // so that the stable sort below ranks ties exactly as one thread would.
+    let per_angle: Vec<Vec<Candidate>> = angles
+        .par_iter()
+        .map(|&theta| {
+            let offsets = LatticeOffsets::new(level, theta - template.pose.theta_deg, plane.width, &parallax);
+            let mut placed = Vec::with_capacity(xs.clone().count() * ys.clone().count());
+            for y in ys.clone() {
+                for x in xs.clone() {
+                    let score = score_lattice(level, plane, &offsets, x, y);
+                    placed.push(Candidate { u: x as f64 + 0.5, v: y as f64 + 0.5, theta, score });
+                }
             }
-        }
-    }
+            placed
+        })
+        .collect();
+    let mut all: Vec<Candidate> = per_angle.into_iter().flatten().collect();
     all.sort_by(|a, b| b.score.total_cmp(&a.score));
     // Non-maximum suppression: a kept pose must differ from every kept one by more
     // than two angle steps or by half the object's radius. The coarse peak is blunt,

@@ -533,3 +533,25 @@ fn a_pose_slid_along_a_block_is_taken_back_and_one_the_image_cannot_place_is_dou
     assert!(found.position_margin.is_some_and(|m| m < cfg.accept.min_position_margin), "{found:?}");
     assert_eq!(found.doubt(&cfg.accept), Some(Doubt::AmbiguousPosition), "{found:?}");
 }
+
+#[test]
+fn the_search_on_several_threads_finds_exactly_what_one_thread_finds() {
+    use pr3_align::align_judged;
+    // The coarse search, the refinements and the judging run on rayon's pool; the
+    // pose and every margin must not depend on how many threads it has, to the bit:
+    // `pr3 eval` on a 2-core machine and a service on 16 give the same answers.
+    let cfg = AlignConfig::default();
+    let template = template();
+    let truth = ImagePose::new(171.2, 126.4, 143.0);
+    let (image, _) = render(truth, 0.85, 0.04, [0.35, 0.4, 0.5]);
+    let prior = ImagePose::new(182.0, 118.0, 0.0);
+    let on = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("a thread pool");
+        pool.install(|| align_judged(&template, &image, &prior, &cfg))
+    };
+    let one = on(1);
+    assert!(angle_error_deg(one.pose.theta_deg, truth.theta_deg, 1) < 1.0, "{one:?}");
+    for threads in [2, 3, 8] {
+        assert_eq!(on(threads), one, "{threads} threads");
+    }
+}
