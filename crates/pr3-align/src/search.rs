@@ -419,7 +419,8 @@ fn search(template: &Template, pyramid: &Pyramid, prior: &ImagePose, cfg: &Align
         candidates.truncate(keep);
     }
     let k = template.finest;
-    let refined: Vec<Candidate> = candidates.par_iter().map(|c| refine_continuous(template, pyramid.level(k), k, c)).collect();
+    let refined: Vec<Candidate> =
+        candidates.par_iter().map(|c| refine_continuous(template, pyramid.level(k), k, c)).collect();
     // Serially, so that a tie goes to the same candidate as with one thread.
     refined
         .into_iter()

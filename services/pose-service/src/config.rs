@@ -33,6 +33,8 @@ pub struct PoseServiceArgs {
     #[arg(long, env = "PR3_TORCH_THREADS", default_value_t = 1)]
     pub torch_threads: usize,
     /// Threads that decode images and align templates at once (default: the cores).
+    /// Each alignment spreads its search over rayon's pool as well (all cores;
+    /// `RAYON_NUM_THREADS` caps it), so one request alone uses them all.
     #[arg(long, env = "PR3_CPU_WORKERS")]
     pub cpu_workers: Option<usize>,
     /// The model registry database, shared with the training service:

@@ -4,7 +4,8 @@
 //! A request's image is decoded and checked on the blocking pool, its network
 //! frame queued to the model's inference thread ([`batcher`]: one thread owns the
 //! network, batching whatever is queued), and the template alignment, the costly
-//! half, runs back on the blocking pool so that it uses the other cores. The
+//! half, runs back on the blocking pool so that it uses the other cores (and its
+//! search, within it, on rayon's pool of all of them). The
 //! answer is the same pose as `pr3 predict` prints for the same model and image,
 //! with an [`outcome::Outcome`] that agrees with its doubt.
 
