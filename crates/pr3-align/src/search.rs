@@ -455,13 +455,13 @@ fn coarse(template: &Template, pyramid: &Pyramid, prior: &ImagePose, cfg: &Align
     let (xs, ys) = (range(prior.u * scale, plane.width), range(prior.v * scale, plane.height));
     // Parallax at the coarsest level is under a pixel or so: the prior's is enough.
     let parallax = template.parallax_at(k, prior.u * scale, prior.v * scale);
-    // The angles in parallel, each one's placements collected in the serial order,
-    // so that the stable sort below ranks ties exactly as one thread would.
-    let per_angle: Vec<Vec<Candidate>> = angles
+    // The angles in parallel; rayon's collect keeps the serial order, so the stable
+    // sort below ranks ties exactly as one thread would.
+    let mut all: Vec<Candidate> = angles
         .par_iter()
-        .map(|&theta| {
+        .flat_map_iter(|&theta| {
             let offsets = LatticeOffsets::new(level, theta - template.pose.theta_deg, plane.width, &parallax);
-            let mut placed = Vec::with_capacity(xs.clone().count() * ys.clone().count());
+            let mut placed = Vec::new();
             for y in ys.clone() {
                 for x in xs.clone() {
                     let score = score_lattice(level, plane, &offsets, x, y);
@@ -471,7 +471,6 @@ fn coarse(template: &Template, pyramid: &Pyramid, prior: &ImagePose, cfg: &Align
             placed
         })
         .collect();
-    let mut all: Vec<Candidate> = per_angle.into_iter().flatten().collect();
     all.sort_by(|a, b| b.score.total_cmp(&a.score));
     // Non-maximum suppression: a kept pose must differ from every kept one by more
     // than two angle steps or by half the object's radius. The coarse peak is blunt,
