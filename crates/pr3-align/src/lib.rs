@@ -25,6 +25,9 @@ pub use ambiguity::{angle_from_asymmetry_for, angle_weight_for, rotation_ambigui
 pub use error::AlignError;
 pub use parallax::{fit_parallax, ParallaxFit};
 pub use pyramid::{Features, Plane, Pyramid};
-pub use reference::{asymmetric_part_height, fit_reference_offset, silhouette_for, Anchor, ReferenceFit, SceneHeights};
+pub use reference::{
+    asymmetric_part_height, cell_heights, fit_reference_offset, gamma_from_cells, reference_offset_from_cells,
+    silhouette_for, Anchor, CellHeight, ReferenceFit, SceneHeights,
+};
 pub use search::{align, align_judged, Acceptance, AlignConfig, Alignment, AngleSearch, Doubt};
 pub use template::{ParallaxModel, Silhouette, Template, TemplateLevel, TemplatePoint};

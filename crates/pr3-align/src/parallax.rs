@@ -1,12 +1,15 @@
 //! Learning the parallax gradient γ of [`Template::with_parallax`] from unlabeled
-//! images: the γ under which the template fits them best.
+//! images.
 //!
 //! No labels are needed. Each image is aligned once without parallax (the whole
-//! image searched), images where that fit is poor are dropped, and then γ is moved
-//! to the peak of the mean ZNCC of a local
-//! re-alignment of every kept image. A wrong γ bends the template against what the
-//! camera sees, so the score peaks at the object's real height profile, and with it
-//! the angle bias off the optical axis disappears.
+//! image searched), images where that fit is poor are dropped, and γ is first
+//! moved to the peak of the mean ZNCC of a local re-alignment of every kept
+//! image: a wrong γ bends the template against what the camera sees. From the
+//! poses aligned with that γ, each cell of the template then gets its own height
+//! ([`crate::cell_heights`]), and γ is the plane through them
+//! ([`crate::gamma_from_cells`]): the score's peak bends the whole interior at
+//! once and overshoots the gradient that sets the angle right; the parts' own
+//! heights do not.
 
 use crate::search::{align, AlignConfig, AngleSearch};
 use crate::template::{ParallaxModel, Template};
@@ -27,6 +30,10 @@ const GRID_HEIGHT_STEP: f64 = 0.03;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ParallaxFit {
     pub model: ParallaxModel,
+    /// The γ at the peak of the interior's mean score, from which the cells'
+    /// heights that give `model.gamma` were measured.
+    #[serde(default)]
+    pub score_peak: [f64; 2],
     /// Images used (first alignment score ≥ 0.5) of those given.
     pub used: usize,
     pub given: usize,
@@ -36,9 +43,18 @@ pub struct ParallaxFit {
     /// while this rises: its ring of platform pixels stays flat.
     pub score_flat: f64,
     pub score_fitted: f64,
-    /// The used images' indices and their poses aligned with the fitted model.
+    /// The used images' indices and their poses aligned with the full template
+    /// under the score's peak γ (`score_peak`), where the cells' heights were
+    /// measured.
     #[serde(skip)]
     pub aligned: Vec<(usize, ImagePose)>,
+    /// The template's cells' heights at those poses ([`crate::cell_heights`]),
+    /// from which `model.gamma` was fitted, and how many cells were tried: the
+    /// offset is anchored on them ([`crate::reference_offset_from_cells`]).
+    #[serde(skip)]
+    pub cells: Vec<crate::CellHeight>,
+    #[serde(skip)]
+    pub cells_tried: usize,
     /// How the model's offset was found, when it was (see
     /// [`crate::fit_reference_offset`]; this function leaves it `None`).
     #[serde(default)]
@@ -73,11 +89,14 @@ pub fn fit_parallax(
         let model = ParallaxModel::default();
         return ParallaxFit {
             model,
+            score_peak: [0.0; 2],
             used: 0,
             given: images.len(),
             score_flat: 0.0,
             score_fitted: 0.0,
             aligned: Vec::new(),
+            cells: Vec::new(),
+            cells_tried: 0,
             reference: None,
         };
     }
@@ -99,16 +118,43 @@ pub fn fit_parallax(
     // jumps with its discrete search steps, the surface over all of them does not.
     let limit = f64::from(GRID) * grid_step;
     let best_sample = samples.iter().max_by(|a, b| a.1.total_cmp(&b.1)).expect("grid is not empty").0;
-    let gamma = quadratic_peak(&samples).filter(|g| g.iter().all(|x| x.abs() <= limit)).unwrap_or(best_sample);
+    let score_peak = quadratic_peak(&samples).filter(|g| g.iter().all(|x| x.abs() <= limit)).unwrap_or(best_sample);
+    // Aligned once more with the full template, outline ring included, as
+    // inference aligns it: the cells' heights and the offset
+    // (`crate::fit_reference_offset`) are measured from these poses. (The interior
+    // template's poses differ by enough to move the mug's offset 0.0362 -> 0.0368
+    // and one test image.)
+    //
+    // The score's peak is not the gradient that turns the template right: it
+    // bends the whole interior at once, and on the duck, shape_a and shape_b the
+    // angle of the correct poses then follows where the object stands
+    // (bench/RESULTS.md, sessions 14-17). The plane through the cells' own
+    // heights, each fitted at these poses, is taken instead where there are
+    // cells enough to span one.
+    let fitted = flat.clone().with_parallax(ParallaxModel { gamma: score_peak, ..ParallaxModel::default() });
+    let aligned: Vec<(usize, ImagePose)> =
+        starts.iter().map(|&(i, image, pose)| (i, align(&fitted, image, &pose, &local).pose)).collect();
+    let pairs: Vec<(&RgbImage, ImagePose)> = aligned.iter().map(|&(i, pose)| (&images[i], pose)).collect();
+    let (cells, cells_tried) = crate::reference::cell_heights(&fitted, &pairs);
+    let gamma = crate::reference::gamma_from_cells(&cells).filter(|g| g.iter().all(|x| x.abs() <= limit));
+    // The offset is anchored on these same cells' heights (aligning again with the
+    // plane's γ and measuring the cells anew moved the duck's offset enough to
+    // push its radial bias on val from +0.14 to +0.32 %).
+    let gamma = gamma.unwrap_or(score_peak);
     let model = ParallaxModel { gamma, ..ParallaxModel::default() };
     let score_fitted = mean_score(&interior.with_parallax(model));
-    // Aligned once more with the full template, outline ring included, as
-    // inference aligns it: the offset (`crate::fit_reference_offset`) is measured
-    // from these poses. (The interior template's poses of `score_fitted` differ by
-    // enough to move the mug's offset 0.0362 -> 0.0368 and one test image.)
-    let fitted = flat.with_parallax(model);
-    let aligned = starts.iter().map(|&(i, image, pose)| (i, align(&fitted, image, &pose, &local).pose)).collect();
-    ParallaxFit { model, used: starts.len(), given: images.len(), score_flat, score_fitted, aligned, reference: None }
+    ParallaxFit {
+        model,
+        score_peak,
+        used: starts.len(),
+        given: images.len(),
+        score_flat,
+        score_fitted,
+        aligned,
+        cells,
+        cells_tried,
+        reference: None,
+    }
 }
 
 /// The search that re-aligns an image whose pose is known to a few pixels and

@@ -156,50 +156,18 @@ pub fn fit_reference_offset(
     images: &[(&RgbImage, ImagePose)],
     heights: &SceneHeights,
 ) -> Option<ReferenceFit> {
-    let k = template.finest;
-    let interior = template.interior_only();
-    let level = interior.level(k);
-    let cells = cells_of(&level.points);
-    let scale = 0.5f64.powi(k as i32);
-    let mut curves = vec![vec![0.0f64; (2 * STEPS + 1) as usize]; cells.len()];
-    for (image, pose) in images {
-        let pyramid = Pyramid::new(&resized(image, template.native_size), None, template.features, k, k);
-        let plane = pyramid.level(k);
-        let pose = pose.rescaled(image.dimensions(), template.native_size);
-        let (u, v) = (pose.u * scale, pose.v * scale);
-        let mut parallax = template.parallax_at(k, u, v);
-        parallax.offset = 0.0;
-        let (s, c) = (pose.theta_deg - template.pose.theta_deg).to_radians().sin_cos();
-        for (cell, curve) in cells.iter().zip(&mut curves) {
-            for (j, value) in curve.iter_mut().enumerate() {
-                let delta = f64::from(j as i32 - STEPS) * STEP;
-                let samples = cell.iter().map(|&i| {
-                    let p = &level.points[i];
-                    let (px, py) = parallax.displacement(p, (c as f32, s as f32));
-                    let (dx, dy) = (f64::from(p.dx), f64::from(p.dy));
-                    let x = u + c * dx + s * dy + f64::from(px) + f64::from(parallax.from_centre.0) * delta;
-                    let y = v - s * dx + c * dy + f64::from(py) + f64::from(parallax.from_centre.1) * delta;
-                    (p, plane.bilinear(x as f32, y as f32))
-                });
-                *value += correlation(samples, &level.sectors[0].channel_weights);
-            }
-        }
-    }
-    let gamma_at = |p: &TemplatePoint| {
-        let g = template.parallax.gamma;
-        (g[0] * f64::from(p.dx) + g[1] * f64::from(p.dy)) / scale
-    };
-    let n = images.len().max(1) as f64;
-    let fitted: Vec<f64> = cells
-        .iter()
-        .zip(&curves)
-        .filter_map(|(cell, curve)| {
-            let curve: Vec<f64> = curve.iter().map(|s| s / n).collect();
-            let plane = cell.iter().map(|&i| gamma_at(&level.points[i])).sum::<f64>() / cell.len() as f64;
-            let delta = peak(&curve)? * STEP;
-            Some(plane + delta)
-        })
-        .collect();
+    let (fitted, tried) = cell_heights(template, images);
+    reference_offset_from_cells(&fitted, tried, heights)
+}
+
+/// [`fit_reference_offset`] from cell heights already measured
+/// ([`cell_heights`]; `tried`: the cells that had points enough to be tried).
+pub fn reference_offset_from_cells(
+    fitted: &[CellHeight],
+    tried: usize,
+    heights: &SceneHeights,
+) -> Option<ReferenceFit> {
+    let fitted: Vec<f64> = fitted.iter().map(|c| c.height).collect();
     let highest_cell = fitted.iter().copied().reduce(f64::max)?;
     let lowest_cell = fitted.iter().copied().reduce(f64::min)?;
     let (top_parallax, platform_parallax) = (heights.top_parallax(), heights.platform_parallax());
@@ -217,8 +185,100 @@ pub fn fit_reference_offset(
         highest_cell,
         lowest_cell,
         cells_used: fitted.len(),
-        cells: cells.len(),
+        cells: tried,
     })
+}
+
+/// One template cell's parallax height, fitted on its own over unlabeled views.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CellHeight {
+    /// The mean offset of its points from the reference point, native pixels, in
+    /// the template's frame.
+    pub centre: [f64; 2],
+    /// How many points it has (at the finest level).
+    pub points: usize,
+    /// Its parallax height relative to the aligned appearance (offset excluded).
+    pub height: f64,
+}
+
+/// The heights of the template's cells (a GRID × GRID grid over its interior
+/// points at the finest level), each the height at which that cell's points
+/// correlate best with `images` at the poses `template` (its γ, offset ignored)
+/// aligned them to: how far the cell moves against the rest as the object moves
+/// across the view. Cells without a clear peak are left out; also returned: how
+/// many cells had enough points to be tried.
+pub fn cell_heights(template: &Template, images: &[(&RgbImage, ImagePose)]) -> (Vec<CellHeight>, usize) {
+    let k = template.finest;
+    let interior = template.interior_only();
+    let level = interior.level(k);
+    let cells = cells_of(&level.points);
+    let scale = 0.5f64.powi(k as i32);
+    let mut curves = vec![vec![0.0f64; (2 * STEPS + 1) as usize]; cells.len()];
+    for (image, pose) in images {
+        let pyramid = Pyramid::new(&resized(image, template.native_size), None, template.features, k, k);
+        let plane = pyramid.level(k);
+        let pose = pose.rescaled(image.dimensions(), template.native_size);
+        let (u, v) = (pose.u * scale, pose.v * scale);
+        let mut parallax = template.parallax_at(k, u, v);
+        parallax.offset = 0.0;
+        let (s, c) = (pose.theta_deg - template.pose.theta_deg).to_radians().sin_cos();
+        let turn = (c as f32, s as f32);
+        let lever = parallax.lever(turn);
+        for (cell, curve) in cells.iter().zip(&mut curves) {
+            for (j, value) in curve.iter_mut().enumerate() {
+                let delta = f64::from(j as i32 - STEPS) * STEP;
+                let samples = cell.iter().map(|&i| {
+                    let p = &level.points[i];
+                    let (px, py) = parallax.displacement(p, turn);
+                    let (dx, dy) = (f64::from(p.dx), f64::from(p.dy));
+                    let x = u + c * dx + s * dy + f64::from(px) + f64::from(lever.0) * delta;
+                    let y = v - s * dx + c * dy + f64::from(py) + f64::from(lever.1) * delta;
+                    (p, plane.bilinear(x as f32, y as f32))
+                });
+                *value += correlation(samples, &level.sectors[0].channel_weights);
+            }
+        }
+    }
+    let n = images.len().max(1) as f64;
+    let fitted = cells
+        .iter()
+        .zip(&curves)
+        .filter_map(|(cell, curve)| {
+            let curve: Vec<f64> = curve.iter().map(|s| s / n).collect();
+            let delta = peak(&curve)? * STEP;
+            let sum = cell.iter().fold([0.0, 0.0], |[x, y], &i| {
+                [x + f64::from(level.points[i].dx) / scale, y + f64::from(level.points[i].dy) / scale]
+            });
+            let centre = sum.map(|t| t / cell.len() as f64);
+            // The model's own height there (γ·o is linear: its mean over the
+            // cell's points is its value at their mean), plus the fitted change.
+            let g = template.parallax.gamma;
+            Some(CellHeight { centre, points: cell.len(), height: g[0] * centre[0] + g[1] * centre[1] + delta })
+        })
+        .collect();
+    (fitted, cells.len())
+}
+
+/// The parallax gradient γ of the plane through `cells` (least squares, each cell
+/// weighted by its points): the object's height profile as its parts' own heights
+/// give it. `None` with fewer than three cells or cells on one line.
+pub fn gamma_from_cells(cells: &[CellHeight]) -> Option<[f64; 2]> {
+    use nalgebra::{DMatrix, DVector};
+    if cells.len() < 3 {
+        return None;
+    }
+    let w: Vec<f64> = cells.iter().map(|c| (c.points as f64).sqrt()).collect();
+    let rows: Vec<f64> = cells.iter().zip(&w).flat_map(|(c, w)| [*w, w * c.centre[0], w * c.centre[1]]).collect();
+    let a = DMatrix::from_row_slice(cells.len(), 3, &rows);
+    let b = DVector::from_iterator(cells.len(), cells.iter().zip(&w).map(|(c, w)| w * c.height));
+    let svd = a.svd(true, true);
+    // Cells on (nearly) one line leave the gradient across it undetermined.
+    let (max, min) = (svd.singular_values.max(), svd.singular_values.min());
+    if min <= 1e-9 * max {
+        return None;
+    }
+    let coef = svd.solve(&b, 1e-12).ok()?;
+    Some([coef[1], coef[2]])
 }
 
 /// The points' indices grouped by a GRID × GRID grid over their bounding box; cells

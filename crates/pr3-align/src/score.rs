@@ -54,10 +54,20 @@ impl Sums {
 /// platform. The template models that fraction as h = offset + γ·o, linear in the
 /// point's offset o: one 2-vector γ per object, in the template's frame (so it turns
 /// with the object), and one offset for the appearance as a whole.
+///
+/// The template is cut from the annotated view, which already shows the parallax of
+/// where the object stood then (t₀): a point of height h is drawn there at
+/// t₀ + o + (t₀ − c + o)·h. Seen at t and turned by R it appears at
+/// t + R·o + (t − c + R·o)·h, which is the template's point turned, R·(o + (t₀ − c + o)·h),
+/// displaced by h·((t − c) − R·(t₀ − c)): the lever of [`Parallax::lever`]. (Taking
+/// the annotated view as flat, t₀ = c, was off by h·R·(t₀ − c): the annotated objects
+/// stand 17 px from the centre, a tenth of a typical view's distance.)
 #[derive(Clone, Copy, Debug, Default)]
 pub(crate) struct Parallax {
     /// p − c at this level, pixels.
     pub from_centre: (f32, f32),
+    /// t₀ − c at this level: where the annotated view's reference point stood.
+    pub annotated_from_centre: (f32, f32),
     /// γ at this level (per level pixel).
     pub gamma: [f32; 2],
     /// The whole appearance's height (`ParallaxModel::offset`).
@@ -68,14 +78,22 @@ pub(crate) struct Parallax {
 }
 
 impl Parallax {
-    /// Where point `p` of a template turned by (cos, sin) appears, relative to where
-    /// the flat template has it.
+    /// How far a point one unit of parallax height h above the reference point is
+    /// displaced, relative to where the template turned by (cos, sin) has it:
+    /// (t − c) − R·(t₀ − c).
     #[inline]
-    pub(crate) fn displacement(&self, p: &TemplatePoint, (cos, sin): (f32, f32)) -> (f32, f32) {
+    pub(crate) fn lever(&self, (cos, sin): (f32, f32)) -> (f32, f32) {
+        let (ax, ay) = self.annotated_from_centre;
+        (self.from_centre.0 - (cos * ax + sin * ay), self.from_centre.1 - (-sin * ax + cos * ay))
+    }
+
+    /// The parallax height h of point `p` of a template turned by (cos, sin).
+    #[inline]
+    pub(crate) fn height(&self, p: &TemplatePoint, (cos, sin): (f32, f32)) -> f32 {
         // Ring points are platform beside the silhouette: they do not follow γ·o
         // (measured: letting them do so costs the duck 1.5 % SR and 2.8° AAE), but
         // the silhouette's height on the side their normal faces, where it is known.
-        let h = if p.ring {
+        if p.ring {
             match self.silhouette {
                 Some((outward, inward)) => {
                     let (nx, ny) = (cos * p.normal[0] + sin * p.normal[1], -sin * p.normal[0] + cos * p.normal[1]);
@@ -89,8 +107,16 @@ impl Parallax {
             }
         } else {
             self.offset + self.gamma[0] * p.dx + self.gamma[1] * p.dy
-        };
-        (self.from_centre.0 * h, self.from_centre.1 * h)
+        }
+    }
+
+    /// Where point `p` of a template turned by (cos, sin) appears, relative to where
+    /// the turned template has it.
+    #[inline]
+    pub(crate) fn displacement(&self, p: &TemplatePoint, turn: (f32, f32)) -> (f32, f32) {
+        let h = self.height(p, turn);
+        let (lx, ly) = self.lever(turn);
+        (lx * h, ly * h)
     }
 }
 
@@ -109,13 +135,15 @@ impl LatticeOffsets {
     pub(crate) fn new(level: &TemplateLevel, delta_deg: f64, width: usize, parallax: &Parallax) -> Self {
         let (s, c) = delta_deg.to_radians().sin_cos();
         let (s, c) = (s as f32, c as f32);
+        let lever = parallax.lever((c, s));
         let xy: Vec<(isize, isize)> = level
             .points
             .iter()
             .map(|p| {
                 // A lattice position sits at a pixel centre, so the sample lies in
                 // pixel x + round(offset).
-                let (px, py) = parallax.displacement(p, (c, s));
+                let h = parallax.height(p, (c, s));
+                let (px, py) = (lever.0 * h, lever.1 * h);
                 let ox = c * p.dx + s * p.dy + px;
                 let oy = -s * p.dx + c * p.dy + py;
                 ((ox + 0.5).floor() as isize, (oy + 0.5).floor() as isize)
@@ -196,19 +224,23 @@ pub(crate) struct Placement<'a> {
     v: f32,
     sin: f32,
     cos: f32,
+    /// [`Parallax::lever`] at this turn, once per placement.
+    lever: (f32, f32),
     parallax: &'a Parallax,
 }
 
 impl<'a> Placement<'a> {
     pub(crate) fn new(u: f64, v: f64, delta_deg: f64, parallax: &'a Parallax) -> Self {
         let (s, c) = delta_deg.to_radians().sin_cos();
-        Self { u: u as f32, v: v as f32, sin: s as f32, cos: c as f32, parallax }
+        let (sin, cos) = (s as f32, c as f32);
+        Self { u: u as f32, v: v as f32, sin, cos, lever: parallax.lever((cos, sin)), parallax }
     }
 
     /// The plane's features under point `p`, bilinear.
     #[inline]
     pub(crate) fn sample(&self, plane: &Plane, p: &TemplatePoint) -> [f32; 4] {
-        let (px, py) = self.parallax.displacement(p, (self.cos, self.sin));
+        let h = self.parallax.height(p, (self.cos, self.sin));
+        let (px, py) = (self.lever.0 * h, self.lever.1 * h);
         let x = self.u + self.cos * p.dx + self.sin * p.dy + px;
         let y = self.v - self.sin * p.dx + self.cos * p.dy + py;
         plane.bilinear(x, y)
@@ -226,8 +258,13 @@ mod tests {
     #[test]
     fn the_ring_follows_the_silhouette_side_its_normal_faces_as_the_template_turns() {
         // The object 100 px right of the image centre.
-        let parallax =
-            Parallax { from_centre: (100.0, 0.0), gamma: [1e-3, 0.0], offset: 0.01, silhouette: Some((0.03, 0.01)) };
+        let parallax = Parallax {
+            from_centre: (100.0, 0.0),
+            annotated_from_centre: (0.0, 0.0),
+            gamma: [1e-3, 0.0],
+            offset: 0.01,
+            silhouette: Some((0.03, 0.01)),
+        };
         let unturned = (1.0, 0.0);
         // Normal +x faces away from the centre: the top's height; −x toward it.
         assert_eq!(parallax.displacement(&ring_point([1.0, 0.0]), unturned), (3.0, 0.0));
@@ -241,5 +278,26 @@ mod tests {
         let own = TemplatePoint { ring: false, normal: [0.0; 2], ..ring_point([0.0; 2]) };
         let (x, y) = parallax.displacement(&own, unturned);
         assert!((x - 2.0).abs() < 1e-6 && y == 0.0, "{x} {y}");
+    }
+
+    #[test]
+    fn the_lever_is_what_moved_since_the_annotated_view() {
+        // Annotated 20 px right of the centre, seen again there unturned: no
+        // parallax beyond what the template already shows.
+        let parallax = Parallax {
+            from_centre: (20.0, 0.0),
+            annotated_from_centre: (20.0, 0.0),
+            offset: 0.05,
+            ..Parallax::default()
+        };
+        let own = TemplatePoint { ring: false, ..ring_point([0.0; 2]) };
+        assert_eq!(parallax.displacement(&own, (1.0, 0.0)), (0.0, 0.0));
+        // Turned a half turn in place: the template's baked-in displacement, which
+        // pointed right, now points left, so the point must move right by twice it.
+        let (x, y) = parallax.displacement(&own, (-1.0, 0.0));
+        assert!((x - 2.0).abs() < 1e-6 && y.abs() < 1e-6, "{x} {y}");
+        // A quarter turn counter-clockwise on screen (cos 0, sin 1): R·(20, 0) is
+        // (0, −20) in image coordinates (v down), so the lever is (20, 20).
+        assert_eq!(parallax.lever((0.0, 1.0)), (20.0, 20.0));
     }
 }

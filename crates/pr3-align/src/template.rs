@@ -246,6 +246,7 @@ impl Template {
         let centre = (0.5 * f64::from(self.native_size.0) * scale, 0.5 * f64::from(self.native_size.1) * scale);
         crate::score::Parallax {
             from_centre: ((u - centre.0) as f32, (v - centre.1) as f32),
+            annotated_from_centre: ((self.pose.u * scale - centre.0) as f32, (self.pose.v * scale - centre.1) as f32),
             gamma: self.parallax.gamma.map(|g| (g / scale) as f32),
             offset: self.parallax.offset as f32,
             silhouette: self.parallax.silhouette.map(|s| (s.outward as f32, s.inward as f32)),

@@ -25,16 +25,29 @@ fn render_with_parallax(
     background: [f32; 3],
     gamma: [f64; 2],
 ) -> (RgbImage, GrayImage) {
+    render_lifted(pose, gain, offset, background, gamma, 0.0)
+}
+
+/// As [`render_with_parallax`], the whole object standing `lift` higher (a
+/// parallax height): drawn at P + R·o + (P − c)·(lift + γ·o).
+fn render_lifted(
+    pose: ImagePose,
+    gain: f32,
+    offset: f32,
+    background: [f32; 3],
+    gamma: [f64; 2],
+    lift: f64,
+) -> (RgbImage, GrayImage) {
     let (s, c) = pose.theta_deg.to_radians().sin_cos();
     let e = (pose.u - f64::from(W) / 2.0, pose.v - f64::from(H) / 2.0);
-    // q − P = M·o with M = R + e·γᵀ; drawn by inverting M.
+    // q − P − e·lift = M·o with M = R + e·γᵀ; drawn by inverting M.
     let m = [[c + e.0 * gamma[0], s + e.0 * gamma[1]], [-s + e.1 * gamma[0], c + e.1 * gamma[1]]];
     let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
     let mut image = RgbImage::new(W, H);
     let mut mask = GrayImage::new(W, H);
     for y in 0..H {
         for x in 0..W {
-            let (du, dv) = (x as f64 + 0.5 - pose.u, y as f64 + 0.5 - pose.v);
+            let (du, dv) = (x as f64 + 0.5 - pose.u - e.0 * lift, y as f64 + 0.5 - pose.v - e.1 * lift);
             let ox = (m[1][1] * du - m[0][1] * dv) / det;
             let oy = (-m[1][0] * du + m[0][0] * dv) / det;
             // Object frame: forward axis +a, left axis +b (screen up at 0°).
@@ -195,6 +208,34 @@ fn parallax_is_learnt_from_unlabeled_views_and_removes_the_angle_bias() {
     // Not to zero: here the outline moves too, while the model keeps the ring flat
     // (right for real objects, whose silhouette stands lower than their top).
     assert!(after < 0.6 * before, "angle error {before:.2} deg flat, {after:.2} deg fitted");
+}
+
+#[test]
+fn an_annotated_view_off_the_axis_already_shows_its_parallax_and_the_model_allows_for_it() {
+    // The annotated view 61 px from the image centre, the object standing `lift`
+    // above its reference point, as a real camera shows it: the template already
+    // holds that view's displacement, lift·(t₀ − c). Seen elsewhere and turned, the
+    // object is displaced by lift·((t − c) − R·(t₀ − c)); taking the annotated view
+    // as flat found it 1.8-2.1 px off in every one of these views (measured).
+    let lift = 0.03;
+    let scene = |pose: ImagePose| render_lifted(pose, 1.0, 0.0, [0.35, 0.4, 0.5], [0.0; 2], lift);
+    let annotated = ImagePose::new(f64::from(W) / 2.0 + 50.0, f64::from(H) / 2.0 - 35.0, 0.0);
+    let (image, mask) = scene(annotated);
+    let model = pr3_align::ParallaxModel { offset: lift, ..Default::default() };
+    let cfg = AlignConfig::default();
+    let template = Template::new(&image, &mask, annotated, 1, &cfg).unwrap().with_parallax(model);
+    for (u, v, t) in
+        [(60.0, 50.0, 180.0), (250.0, 180.0, 90.0), (160.0, 40.0, 200.0), (70.0, 190.0, 300.0), (260.0, 60.0, 0.0)]
+    {
+        let truth = ImagePose::new(u, v, t);
+        let found = align(&template, &scene(truth).0, &truth, &cfg).pose;
+        let position = (found.u - truth.u).hypot(found.v - truth.v);
+        let angle = angle_error_deg(found.theta_deg, truth.theta_deg, 1);
+        assert!(
+            position < 0.8 && angle < 1.0,
+            "at {truth:?}: found {found:?}, {position:.2} px and {angle:.2} deg off"
+        );
+    }
 }
 
 /// A mug seen from above: a disc whose colour depends only on the distance from its

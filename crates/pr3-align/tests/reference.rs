@@ -2,7 +2,10 @@
 //! outward by its height unless the scene's heights anchor the template.
 
 use image::{GrayImage, Rgb, RgbImage};
-use pr3_align::{align, fit_parallax, fit_reference_offset, silhouette_for, AlignConfig, Anchor, SceneHeights, Template};
+use pr3_align::{
+    align, fit_parallax, fit_reference_offset, gamma_from_cells, silhouette_for, AlignConfig, Anchor, CellHeight,
+    SceneHeights, Template,
+};
 use pr3_types::ImagePose;
 
 const W: u32 = 400;
@@ -160,6 +163,35 @@ fn cells_spread_over_the_body_stand_midway_between_platform_and_top() {
     assert_eq!(fit.anchor, Anchor::Middle, "{fit:?}");
     assert_eq!(silhouette_for(&fit), None, "the widest contour lies somewhere on the body");
     assert!((fit.offset - 0.02).abs() < 0.004, "offset {:.4}, the ramp's middle 0.02: {fit:?}", fit.offset);
+}
+
+#[test]
+fn the_gradient_is_the_plane_through_the_cells_own_heights() {
+    // The ramp of the test above rises 0.015 over 50 px toward the object's front,
+    // which at 0° is image +u: γ = (3e-4, 0) per px.
+    let ramp = |a: f64| 0.02 + 0.015 * a / 50.0;
+    let annotated = ImagePose::new(CENTRE.0, CENTRE.1, 0.0);
+    let (image, mask) = render_ramp(annotated, ramp);
+    let cfg = AlignConfig::default();
+    let template = Template::new(&image, &mask, annotated, 1, &cfg).unwrap();
+    let views: Vec<RgbImage> = VIEWS.iter().map(|&(u, v, t)| render_ramp(ImagePose::new(u, v, t), ramp).0).collect();
+    let parallax = fit_parallax(&template, &views, &cfg, |_, _| {});
+    assert!(parallax.cells.len() >= 3, "cells enough for a plane: {:?}", parallax.cells);
+    assert_eq!(Some(parallax.model.gamma), gamma_from_cells(&parallax.cells), "γ is the cells' plane");
+    let [gx, gy] = parallax.model.gamma;
+    assert!((gx - 3e-4).abs() < 0.5e-4 && gy.abs() < 0.5e-4, "γ ({gx:.2e}, {gy:.2e}), the ramp's (3.00e-4, 0)");
+}
+
+#[test]
+fn a_plane_needs_three_cells_off_one_line() {
+    let cell =
+        |x: f64, y: f64, points: usize| CellHeight { centre: [x, y], points, height: 0.01 + 2e-4 * x - 1e-4 * y };
+    let cells = [cell(-40.0, -20.0, 30), cell(35.0, -25.0, 80), cell(0.0, 30.0, 50), cell(20.0, 10.0, 24)];
+    let [gx, gy] = gamma_from_cells(&cells).expect("four cells span a plane");
+    assert!((gx - 2e-4).abs() < 1e-12 && (gy + 1e-4).abs() < 1e-12, "({gx:e}, {gy:e})");
+    assert_eq!(gamma_from_cells(&cells[..2]), None, "two cells");
+    let on_a_line = [cell(-40.0, -20.0, 30), cell(0.0, 0.0, 30), cell(40.0, 20.0, 30)];
+    assert_eq!(gamma_from_cells(&on_a_line), None, "the gradient across the line is unknown");
 }
 
 /// [`render`]'s textured disc with its surface at parallax height `height(a)` (a:

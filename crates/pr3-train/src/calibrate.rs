@@ -3,9 +3,8 @@
 
 use crate::progress::{Hooks, TrainEvent};
 use crate::TrainError;
-use image::RgbImage;
 use pr3_align::{
-    angle_from_asymmetry_for, angle_weight_for, asymmetric_part_height, fit_parallax, fit_reference_offset,
+    angle_from_asymmetry_for, angle_weight_for, asymmetric_part_height, fit_parallax, reference_offset_from_cells,
     rotation_ambiguity, silhouette_for, AlignConfig, Anchor, ParallaxFit, ParallaxModel, ReferenceFit, SceneHeights,
     Template,
 };
@@ -84,17 +83,20 @@ pub fn calibrate_parallax(
     });
     hooks.cancel.check()?;
     hooks.note(format!(
-        "parallax: gamma ({:.2e}, {:.2e}) per px from {}/{} images, mean ZNCC of the object's pixels {:.4} -> {:.4}, {:.0} s",
+        "parallax: gamma ({:.2e}, {:.2e}) per px from {}/{} images (the cells' plane; the score's peak ({:.2e}, {:.2e})), \
+         mean ZNCC of the object's pixels {:.4} -> {:.4}, {:.0} s",
         fit.model.gamma[0],
         fit.model.gamma[1],
         fit.used,
         fit.given,
+        fit.score_peak[0],
+        fit.score_peak[1],
         fit.score_flat,
         fit.score_fitted,
         started.elapsed().as_secs_f64()
     ));
     let reference = if offset {
-        fit_offset(hooks, dataset, template, &fit, &images)?
+        fit_offset(hooks, dataset, &fit)?
     } else {
         hooks.note("parallax: no offset (switched off)");
         None
@@ -113,9 +115,7 @@ pub fn calibrate_parallax(
 fn fit_offset(
     hooks: Hooks<'_>,
     dataset: &Dataset,
-    template: &Template,
     fit: &ParallaxFit,
-    images: &[RgbImage],
 ) -> Result<Option<(ReferenceFit, ParallaxModel)>, TrainError> {
     let Some(heights) = scene_heights(dataset)? else {
         hooks.note(
@@ -124,9 +124,7 @@ fn fit_offset(
         );
         return Ok(None);
     };
-    let fitted = template.clone().with_parallax(fit.model);
-    let aligned: Vec<_> = fit.aligned.iter().map(|&(i, pose)| (&images[i], pose)).collect();
-    let Some(r) = fit_reference_offset(&fitted, &aligned, &heights) else {
+    let Some(r) = reference_offset_from_cells(&fit.cells, fit.cells_tried, &heights) else {
         hooks.note("parallax: no offset (no template cell's height could be fitted)");
         return Ok(None);
     };
