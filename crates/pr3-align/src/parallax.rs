@@ -120,8 +120,8 @@ pub fn fit_parallax(
     let best_sample = samples.iter().max_by(|a, b| a.1.total_cmp(&b.1)).expect("grid is not empty").0;
     let score_peak = quadratic_peak(&samples).filter(|g| g.iter().all(|x| x.abs() <= limit)).unwrap_or(best_sample);
     // Aligned once more with the full template, outline ring included, as
-    // inference aligns it: the cells' heights and the offset
-    // (`crate::fit_reference_offset`) are measured from these poses. (The interior
+    // inference aligns it: the cells' heights, and with them γ and the offset
+    // (`crate::reference_offset_from_cells`), are measured at these poses. (The interior
     // template's poses differ by enough to move the mug's offset 0.0362 -> 0.0368
     // and one test image.)
     //

@@ -12,24 +12,13 @@ const H: u32 = 240;
 /// rotation but the identity maps it onto itself) at `pose`. Light: each channel is
 /// `gain * value + offset`; the background is a vertical ramp of `background`.
 fn render(pose: ImagePose, gain: f32, offset: f32, background: [f32; 3]) -> (RgbImage, GrayImage) {
-    render_with_parallax(pose, gain, offset, background, [0.0; 2])
+    render_lifted(pose, gain, offset, background, [0.0; 2], 0.0)
 }
 
 /// As [`render`], with the parallax model of `Template::with_parallax` built in: a
 /// point of the object at offset o (pixels, object at 0°) is drawn at
-/// P + R·o + (P − c)·(γ·o); the platform is flat.
-fn render_with_parallax(
-    pose: ImagePose,
-    gain: f32,
-    offset: f32,
-    background: [f32; 3],
-    gamma: [f64; 2],
-) -> (RgbImage, GrayImage) {
-    render_lifted(pose, gain, offset, background, gamma, 0.0)
-}
-
-/// As [`render_with_parallax`], the whole object standing `lift` higher (a
-/// parallax height): drawn at P + R·o + (P − c)·(lift + γ·o).
+/// P + R·o + (P − c)·(lift + γ·o), the whole object standing `lift` (a parallax
+/// height) above its reference point; the platform is flat.
 fn render_lifted(
     pose: ImagePose,
     gain: f32,
@@ -192,7 +181,7 @@ fn parallax_is_learnt_from_unlabeled_views_and_removes_the_angle_bias() {
         (160.0, 195.0, 340.0),
     ]
     .iter()
-    .map(|&(u, v, t)| render_with_parallax(ImagePose::new(u, v, t), 1.0, 0.0, [0.35, 0.4, 0.5], gamma).0)
+    .map(|&(u, v, t)| render_lifted(ImagePose::new(u, v, t), 1.0, 0.0, [0.35, 0.4, 0.5], gamma, 0.0).0)
     .collect();
     let fit = pr3_align::fit_parallax(&flat, &views, &cfg, |_, _| {});
     assert_eq!(fit.used, views.len());
@@ -202,7 +191,7 @@ fn parallax_is_learnt_from_unlabeled_views_and_removes_the_angle_bias() {
     // On a new view across the axis from the centre, the flat template turns to
     // follow the displaced head; the fitted one does not.
     let truth = ImagePose::new(160.0, 40.0, 0.0);
-    let (view, _) = render_with_parallax(truth, 1.0, 0.0, [0.35, 0.4, 0.5], gamma);
+    let (view, _) = render_lifted(truth, 1.0, 0.0, [0.35, 0.4, 0.5], gamma, 0.0);
     let error = |t: &Template| angle_error_deg(align(t, &view, &truth, &cfg).pose.theta_deg, truth.theta_deg, 1);
     let (before, after) = (error(&flat), error(&flat.clone().with_parallax(fit.model)));
     // Not to zero: here the outline moves too, while the model keeps the ring flat

@@ -4,7 +4,7 @@
 use image::{GrayImage, Rgb, RgbImage};
 use pr3_align::{
     align, fit_parallax, fit_reference_offset, gamma_from_cells, silhouette_for, AlignConfig, Anchor, CellHeight,
-    SceneHeights, Template,
+    ParallaxFit, SceneHeights, Template,
 };
 use pr3_types::ImagePose;
 
@@ -148,13 +148,7 @@ fn cells_spread_over_the_body_stand_midway_between_platform_and_top() {
     // object's height, so nothing says which of them is the top, and they are put in
     // the middle of platform (0) to top, which is where the ramp's middle, 0.02, is.
     let heights = SceneHeights { camera_m: 1.0, object_top_m: 0.04 / 1.04, reference_m: 0.0 };
-    let ramp = |a: f64| 0.02 + 0.015 * a / 50.0;
-    let annotated = ImagePose::new(CENTRE.0, CENTRE.1, 0.0);
-    let (image, mask) = render_ramp(annotated, ramp);
-    let cfg = AlignConfig::default();
-    let template = Template::new(&image, &mask, annotated, 1, &cfg).unwrap();
-    let views: Vec<RgbImage> = VIEWS.iter().map(|&(u, v, t)| render_ramp(ImagePose::new(u, v, t), ramp).0).collect();
-    let parallax = fit_parallax(&template, &views, &cfg, |_, _| {});
+    let (template, views, parallax) = ramp_fit();
     let fitted = template.clone().with_parallax(parallax.model);
     let aligned: Vec<_> = parallax.aligned.iter().map(|&(i, pose)| (&views[i], pose)).collect();
     let fit = fit_reference_offset(&fitted, &aligned, &heights).expect("cells fitted");
@@ -167,15 +161,9 @@ fn cells_spread_over_the_body_stand_midway_between_platform_and_top() {
 
 #[test]
 fn the_gradient_is_the_plane_through_the_cells_own_heights() {
-    // The ramp of the test above rises 0.015 over 50 px toward the object's front,
-    // which at 0° is image +u: γ = (3e-4, 0) per px.
-    let ramp = |a: f64| 0.02 + 0.015 * a / 50.0;
-    let annotated = ImagePose::new(CENTRE.0, CENTRE.1, 0.0);
-    let (image, mask) = render_ramp(annotated, ramp);
-    let cfg = AlignConfig::default();
-    let template = Template::new(&image, &mask, annotated, 1, &cfg).unwrap();
-    let views: Vec<RgbImage> = VIEWS.iter().map(|&(u, v, t)| render_ramp(ImagePose::new(u, v, t), ramp).0).collect();
-    let parallax = fit_parallax(&template, &views, &cfg, |_, _| {});
+    // The ramp rises 0.015 over 50 px toward the object's front, which at 0° is
+    // image +u: γ = (3e-4, 0) per px.
+    let (_, _, parallax) = ramp_fit();
     assert!(parallax.cells.len() >= 3, "cells enough for a plane: {:?}", parallax.cells);
     assert_eq!(Some(parallax.model.gamma), gamma_from_cells(&parallax.cells), "γ is the cells' plane");
     let [gx, gy] = parallax.model.gamma;
@@ -192,6 +180,20 @@ fn a_plane_needs_three_cells_off_one_line() {
     assert_eq!(gamma_from_cells(&cells[..2]), None, "two cells");
     let on_a_line = [cell(-40.0, -20.0, 30), cell(0.0, 0.0, 30), cell(40.0, 20.0, 30)];
     assert_eq!(gamma_from_cells(&on_a_line), None, "the gradient across the line is unknown");
+}
+
+/// The ramp of the two tests above, 0.005 at its back to 0.035 at its front: its
+/// template (annotated at the image centre), the VIEWS, and the parallax fitted on
+/// them.
+fn ramp_fit() -> (Template, Vec<RgbImage>, ParallaxFit) {
+    let ramp = |a: f64| 0.02 + 0.015 * a / 50.0;
+    let annotated = ImagePose::new(CENTRE.0, CENTRE.1, 0.0);
+    let (image, mask) = render_ramp(annotated, ramp);
+    let cfg = AlignConfig::default();
+    let template = Template::new(&image, &mask, annotated, 1, &cfg).unwrap();
+    let views: Vec<RgbImage> = VIEWS.iter().map(|&(u, v, t)| render_ramp(ImagePose::new(u, v, t), ramp).0).collect();
+    let parallax = fit_parallax(&template, &views, &cfg, |_, _| {});
+    (template, views, parallax)
 }
 
 /// [`render`]'s textured disc with its surface at parallax height `height(a)` (a:

@@ -179,7 +179,14 @@ impl Dataset {
 
     /// Reads `SPLIT/labels.csv` of the data set at `root`.
     pub fn labeled_split(root: &Path, split: Split) -> Result<Vec<TestItem>, DatasetError> {
-        let labels = root.join(split.dir()).join("labels.csv");
+        if !root.is_dir() {
+            return Err(DatasetError::unreadable(root, "data set folder not found"));
+        }
+        let dir = root.join(split.dir());
+        if !dir.is_dir() {
+            return Err(DatasetError::unreadable(&dir, format!("this data set has no {}/ split", split.dir())));
+        }
+        let labels = dir.join("labels.csv");
         let mut reader = csv::Reader::from_path(&labels).map_err(|e| DatasetError::unreadable(&labels, e))?;
         let mut items = Vec::new();
         for (row, record) in reader.deserialize::<(String, f64, f64, f64)>().enumerate() {

@@ -1,7 +1,7 @@
 //! Label/pixel consistency of synthetic samples, determinism, and data set errors.
 
 use pr3_synth::heatmap::find_peak;
-use pr3_synth::{toy, Dataset, DatasetError, SynthConfig, Synthesizer};
+use pr3_synth::{toy, Dataset, DatasetError, Split, SynthConfig, Synthesizer};
 use std::path::Path;
 
 fn toy_dataset(dir: &Path) -> Dataset {
@@ -122,6 +122,18 @@ fn bad_data_sets_are_refused_with_the_file_named() {
     expect_error(root, "not a readable image", "mask.png");
     std::fs::remove_file(&mask).unwrap();
     expect_error(root, "not found", "mask.png");
+}
+
+#[test]
+fn a_missing_data_set_or_split_is_named_before_any_file_in_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("nope");
+    let err = Dataset::labeled_split(&missing, Split::Test).unwrap_err().to_string();
+    assert!(err.contains("nope") && err.contains("data set folder not found"), "{err}");
+    toy::write_toy_dataset(dir.path(), 1, 1, 1).unwrap();
+    let err = Dataset::labeled_split(dir.path(), Split::Val).unwrap_err().to_string();
+    assert!(err.contains("this data set has no val/ split"), "{err}");
+    assert_eq!(Dataset::labeled_split(dir.path(), Split::Test).unwrap().len(), 1);
 }
 
 #[test]

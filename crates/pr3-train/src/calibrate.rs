@@ -82,15 +82,23 @@ pub fn calibrate_parallax(
         hooks.progress.report(TrainEvent::Calibrating { done, total })
     });
     hooks.cancel.check()?;
+    let source = if fit.model.gamma == fit.score_peak {
+        format!("the score's peak: {} template cells fitted, too few for a plane", fit.cells.len())
+    } else {
+        format!(
+            "the plane through {} template cells; the score's peak ({:.2e}, {:.2e})",
+            fit.cells.len(),
+            fit.score_peak[0],
+            fit.score_peak[1]
+        )
+    };
     hooks.note(format!(
-        "parallax: gamma ({:.2e}, {:.2e}) per px from {}/{} images (the cells' plane; the score's peak ({:.2e}, {:.2e})), \
+        "parallax: gamma ({:.2e}, {:.2e}) per px from {}/{} images ({source}), \
          mean ZNCC of the object's pixels {:.4} -> {:.4}, {:.0} s",
         fit.model.gamma[0],
         fit.model.gamma[1],
         fit.used,
         fit.given,
-        fit.score_peak[0],
-        fit.score_peak[1],
         fit.score_flat,
         fit.score_fitted,
         started.elapsed().as_secs_f64()
