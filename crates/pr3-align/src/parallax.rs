@@ -34,6 +34,10 @@ pub struct ParallaxFit {
     /// heights that give `model.gamma` were measured.
     #[serde(default)]
     pub score_peak: [f64; 2],
+    /// Whether `model.gamma` is the cells' plane (false: too few cells fitted,
+    /// and it is `score_peak`).
+    #[serde(default)]
+    pub from_cells: bool,
     /// Images used (first alignment score ≥ 0.5) of those given.
     pub used: usize,
     pub given: usize,
@@ -90,6 +94,7 @@ pub fn fit_parallax(
         return ParallaxFit {
             model,
             score_peak: [0.0; 2],
+            from_cells: false,
             used: 0,
             given: images.len(),
             score_flat: 0.0,
@@ -140,12 +145,14 @@ pub fn fit_parallax(
     // The offset is anchored on these same cells' heights (aligning again with the
     // plane's γ and measuring the cells anew moved the duck's offset enough to
     // push its radial bias on val from +0.14 to +0.32 %).
+    let from_cells = gamma.is_some();
     let gamma = gamma.unwrap_or(score_peak);
     let model = ParallaxModel { gamma, ..ParallaxModel::default() };
     let score_fitted = mean_score(&interior.with_parallax(model));
     ParallaxFit {
         model,
         score_peak,
+        from_cells,
         used: starts.len(),
         given: images.len(),
         score_flat,

@@ -82,7 +82,7 @@ pub fn calibrate_parallax(
         hooks.progress.report(TrainEvent::Calibrating { done, total })
     });
     hooks.cancel.check()?;
-    let source = if fit.model.gamma == fit.score_peak {
+    let source = if !fit.from_cells {
         format!("the score's peak: {} template cells fitted, too few for a plane", fit.cells.len())
     } else {
         format!(
