@@ -154,8 +154,12 @@ pub async fn record(
     }
     let _activity = cell.begin(format!("teaching {} (viewpoint {})", session.recipe, recording.name))?;
     if !recording.current_pose {
+        // Where the arm stands before it gives way: a hand that is quick (or a
+        // controller that reports late) has already moved it by the time
+        // freedrive is confirmed, and a start taken then would see no move at all.
+        let start = cell.robot.snapshot().await.tcp_pose;
         cell.robot.set_freedrive(true).await?;
-        let guided = wait_for_hand(cell, recording.hold, recording.timeout).await;
+        let guided = wait_for_hand(cell, start, recording.hold, recording.timeout).await;
         // Freedrive ends whatever happened, before anything else.
         let ended = cell.robot.set_freedrive(false).await;
         guided?;
@@ -179,10 +183,14 @@ pub async fn record(
     Ok((viewpoint, session.viewpoints.len() as u32))
 }
 
-/// Waits until the arm was moved and then held still for `hold`.
-async fn wait_for_hand(cell: &Cell, hold: Duration, timeout: Duration) -> Result<(), OrchestratorError> {
+/// Waits until the arm was moved away from `start` and then held still for `hold`.
+async fn wait_for_hand(
+    cell: &Cell,
+    start: TcpPose,
+    hold: Duration,
+    timeout: Duration,
+) -> Result<(), OrchestratorError> {
     let deadline = Instant::now() + timeout;
-    let start = cell.robot.snapshot().await.tcp_pose;
     let mut moved = false;
     let mut anchor = start;
     let mut still_since = Instant::now();

@@ -218,6 +218,8 @@ impl Cell {
 
     /// Records one viewpoint the way a person does: RecordViewpoint turns
     /// freedrive on, the "hand" (HandGuide) puts the arm at `pose`, it stays still.
+    /// The hand is quick: it moves the arm the moment the controller gives way,
+    /// often before the orchestrator has heard that freedrive is on.
     async fn hand_guide(&mut self, session: &str, name: &str, pose: TcpPose) -> pb::Viewpoint {
         let mut orchestrator = self.orchestrator.clone();
         let request = pb::RecordViewpointRequest {
@@ -228,11 +230,11 @@ impl Cell {
             ..Default::default()
         };
         let recording = tokio::spawn(async move { orchestrator.record_viewpoint(request).await });
-        for _ in 0..200 {
+        for _ in 0..4000 {
             if self.sim.state.lock().unwrap().freedrive {
                 break;
             }
-            tokio::time::sleep(Duration::from_millis(20)).await;
+            tokio::time::sleep(Duration::from_millis(1)).await;
         }
         self.control.hand_guide(pb::HandGuideRequest { tcp_pose: wire(&pose) }).await.unwrap();
         let recorded = recording.await.unwrap().unwrap().into_inner();
