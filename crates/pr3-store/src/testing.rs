@@ -24,9 +24,14 @@ impl TestDatabase {
     pub async fn postgres() -> Self {
         let server = std::env::var("PR3_TEST_POSTGRES").unwrap_or_else(|_| "postgres://postgres@127.0.0.1:5432".into());
         let admin_url = format!("{server}/postgres");
+        // The process, a count within it (two tests of one process read the same
+        // nanosecond often enough: CREATE DATABASE then fails on the name) and the
+        // time (a process id comes back, and a killed run leaves its databases).
+        static COUNT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
         let name = format!(
-            "pr3_test_{}_{}",
+            "pr3_test_{}_{}_{}",
             std::process::id(),
+            COUNT.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
             std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos()
         );
         let mut admin = sqlx::PgConnection::connect(&admin_url)
