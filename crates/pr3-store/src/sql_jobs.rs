@@ -110,7 +110,7 @@ impl JobStore for Database {
     }
 
     async fn list_jobs(&self, dataset: Option<&str>) -> Result<Vec<JobRecord>, StoreError> {
-        let order = "ORDER BY created_at_ms DESC, id DESC";
+        let order = "ORDER BY submission DESC";
         let rows = match dataset {
             Some(d) => {
                 sqlx::query(&self.sql(&format!("SELECT {COLUMNS} FROM training_jobs WHERE dataset = $1 {order}")))
@@ -131,7 +131,7 @@ impl JobStore for Database {
         let row = sqlx::query(&self.sql(&format!(
             "UPDATE training_jobs SET state = $1, attempts = attempts + 1, started_at_ms = $2, error = '' \
              WHERE state = $3 AND id = (SELECT id FROM training_jobs WHERE state = $3 \
-             ORDER BY created_at_ms, id LIMIT 1) RETURNING {COLUMNS}"
+             ORDER BY submission LIMIT 1) RETURNING {COLUMNS}"
         )))
         .bind(JobState::Running.as_str())
         .bind(now_ms())

@@ -170,6 +170,25 @@ mod suite {
         assert!(matches!(db.job("job-0000").await, Err(StoreError::NotFound { .. })));
     }
 
+    pub async fn jobs_submitted_within_one_millisecond_run_in_the_order_they_came(db: &Database) {
+        db.create_dataset("duck").await.unwrap();
+        // Back to back, many of them share a created_at_ms; their random ids must
+        // not decide which runs first.
+        let mut submitted = Vec::new();
+        for n in 0..40 {
+            submitted.push(db.submit(job("duck", None, &format!(r#"{{"seed":{n}}}"#))).await.unwrap().job);
+        }
+        let mut claimed = Vec::new();
+        while let Some(next) = db.claim_next().await.unwrap() {
+            claimed.push(next.id);
+        }
+        let ids: Vec<String> = submitted.iter().map(|j| j.id.clone()).collect();
+        let shared = submitted.windows(2).filter(|w| w[0].created_at_ms == w[1].created_at_ms).count();
+        assert_eq!(claimed, ids, "claimed in submission order ({shared} of 39 neighbours share a millisecond)");
+        let listed: Vec<String> = db.list_jobs(Some("duck")).await.unwrap().into_iter().map(|j| j.id).collect();
+        assert_eq!(listed, ids.into_iter().rev().collect::<Vec<_>>(), "listed newest first");
+    }
+
     pub async fn a_restart_finds_its_running_jobs_interrupted(db: &Database) {
         db.create_dataset("duck").await.unwrap();
         let running = db.submit(job("duck", None, "{}")).await.unwrap().job;
@@ -470,6 +489,7 @@ every_backend!(
     concurrent_registrations_get_distinct_versions,
     dataset_revisions_count_up_and_a_stale_change_is_refused,
     a_key_submits_one_job_and_jobs_run_oldest_first,
+    jobs_submitted_within_one_millisecond_run_in_the_order_they_came,
     a_restart_finds_its_running_jobs_interrupted,
     concurrent_claims_take_each_job_once,
     recipe_revisions_count_up_and_a_stale_update_is_refused,
