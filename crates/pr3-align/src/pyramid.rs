@@ -37,6 +37,24 @@ pub struct Plane {
     pub data: Vec<[f32; 4]>,
 }
 
+/// ⌊v⌋ without the libm call that `f32::floor` is on the default x86-64 target (it
+/// has no SSE4.1 rounding instruction; the call was 4 % of an evaluation's time): a
+/// truncating cast, one less for a negative value with a fraction. Exact wherever
+/// |v| < 2²³, where every f32's integer part is an i32; elsewhere (and NaN) `floor`.
+#[inline]
+fn floor(v: f32) -> f32 {
+    if v.abs() < 8_388_608.0 {
+        let t = v as i32 as f32;
+        if t > v {
+            t - 1.0
+        } else {
+            t
+        }
+    } else {
+        v.floor()
+    }
+}
+
 impl Plane {
     /// An RGB image (and `alpha`, if given, the same size) as a plane, colour
     /// channels in [0, 1]. `shrink` = 2^k box-averages it down to level k on the way.
@@ -91,13 +109,19 @@ impl Plane {
     #[inline]
     pub fn bilinear(&self, x: f32, y: f32) -> [f32; 4] {
         let (fx, fy) = (x - 0.5, y - 0.5);
-        let (x0, y0) = (fx.floor(), fy.floor());
+        let (x0, y0) = (floor(fx), floor(fy));
         let (ax, ay) = (fx - x0, fy - y0);
         let (x0, y0) = (x0 as isize, y0 as isize);
-        let p00 = self.clamped(x0, y0);
-        let p10 = self.clamped(x0 + 1, y0);
-        let p01 = self.clamped(x0, y0 + 1);
-        let p11 = self.clamped(x0 + 1, y0 + 1);
+        // Nearly every sample lies inside, where the four taps need no clamping
+        // (clamping them all was 6 % of an evaluation's time).
+        let inside = x0 >= 0 && y0 >= 0 && x0 + 1 < self.width as isize && y0 + 1 < self.height as isize;
+        let (p00, p10, p01, p11) = if inside {
+            let i = y0 as usize * self.width + x0 as usize;
+            let (top, bottom) = (&self.data[i..i + 2], &self.data[i + self.width..i + self.width + 2]);
+            (&top[0], &top[1], &bottom[0], &bottom[1])
+        } else {
+            (self.clamped(x0, y0), self.clamped(x0 + 1, y0), self.clamped(x0, y0 + 1), self.clamped(x0 + 1, y0 + 1))
+        };
         let mut out = [0.0; 4];
         for c in 0..4 {
             let top = p00[c] + (p10[c] - p00[c]) * ax;
@@ -186,6 +210,43 @@ mod tests {
         assert_eq!((half.width, half.height), (2, 1));
         assert!((half.data[0][0] - 0.25).abs() < 1e-6 && half.data[0][1] == 0.0);
         assert!((half.data[1][1] - 0.25).abs() < 1e-6 && half.data[1][0] == 0.0);
+    }
+
+    #[test]
+    fn the_cast_floor_is_floor() {
+        let mut values: Vec<f32> = (-20_000..20_000).map(|i| i as f32 * 0.0371).collect();
+        values.extend([-1.0, -0.5, -1e-7, 0.0, 1e-7, 0.5, 8_388_607.5, -8_388_607.5, 8_388_608.0, 1e9, -1e9]);
+        values.extend([f32::MAX, f32::MIN, f32::INFINITY, f32::NEG_INFINITY]);
+        for v in values {
+            // == holds ±0 equal: -0.0 comes out as 0.0, which samples the same pixel.
+            assert_eq!(floor(v), v.floor(), "{v}");
+        }
+        assert!(floor(f32::NAN).is_nan());
+    }
+
+    #[test]
+    fn bilinear_is_the_same_inside_and_at_the_border() {
+        // 3×2 plane: the fast path (inside) and the clamped one agree where both apply.
+        let mut img = RgbImage::new(3, 2);
+        for (i, p) in img.pixels_mut().enumerate() {
+            *p = image::Rgb([40 * i as u8, 255 - 30 * i as u8, 7 * i as u8]);
+        }
+        let plane = Plane::from_rgb(&img, None, 1);
+        let clamped = |x: f32, y: f32| {
+            let (fx, fy) = (x - 0.5, y - 0.5);
+            let (x0, y0) = (fx.floor(), fy.floor());
+            let (ax, ay) = (fx - x0, fy - y0);
+            let (x0, y0) = (x0 as isize, y0 as isize);
+            let tap = |dx, dy| plane.clamped(x0 + dx, y0 + dy);
+            std::array::from_fn::<f32, 4, _>(|c| {
+                let top = tap(0, 0)[c] + (tap(1, 0)[c] - tap(0, 0)[c]) * ax;
+                let bottom = tap(0, 1)[c] + (tap(1, 1)[c] - tap(0, 1)[c]) * ax;
+                top + (bottom - top) * ay
+            })
+        };
+        for (x, y) in [(1.2, 0.9), (2.4, 1.5), (0.5, 0.5), (2.5, 1.5), (0.1, 1.9), (-3.0, 0.7), (2.9, 5.0)] {
+            assert_eq!(plane.bilinear(x, y), clamped(x, y), "at ({x}, {y})");
+        }
     }
 
     #[test]
