@@ -372,6 +372,11 @@ pub fn predict(
 /// Re-fits a model's alignment parallax on a data set's unlabeled images (after a
 /// camera move, say) and rewrites its config.json atomically.
 pub fn calibrate(model: &Path, dataset: &Path, images: usize) -> Result<()> {
+    if images == 0 {
+        // Zero images fit nothing; without this the command rewrote the model and
+        // said nothing.
+        bail!("--images 0: the parallax is fitted on at least one unlabeled image");
+    }
     let mut checkpoint = pr3_net::checkpoint::read_checkpoint(model).context("cannot load the model")?;
     let Some(align) = checkpoint.align else {
         bail!("{}: this model does not align a template (trained with --no-align)", model.display());
