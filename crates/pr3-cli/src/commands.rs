@@ -196,10 +196,29 @@ fn synthesis_for(s: SynthesisArg, cfg: &TrainConfig) -> SynthConfig {
     }
 }
 
-/// Loads a model folder, with its template alignment unless `no_align`.
-fn load_estimator(model: &Path, device_arg: DeviceArg, no_align: bool) -> Result<Estimator> {
-    let estimator = Estimator::load(model, device(device_arg)?).context("cannot load the model")?;
-    Ok(if no_align { estimator.without_alignment() } else { estimator })
+/// How `pr3 eval` and `pr3 predict` run a model.
+#[derive(clap::Args)]
+pub struct InferenceArgs {
+    #[arg(long, value_enum, default_value = "cpu")]
+    device: DeviceArg,
+    /// libtorch's intra-op threads. At batch 1 the network is a small part of an
+    /// image's time and a second libtorch thread spins on the core the template
+    /// alignment's pool works on, so one is faster on 2 cores (bench/RESULTS.md);
+    /// the pose service's `--torch-threads` has the same default for the same reason.
+    #[arg(long, env = "PR3_TORCH_THREADS", default_value_t = 1,
+          value_parser = clap::value_parser!(i32).range(1..))]
+    torch_threads: i32,
+    /// The network's pose alone: skip the model's template alignment.
+    #[arg(long)]
+    no_align: bool,
+}
+
+/// Loads a model folder, with its template alignment unless `--no-align`, and
+/// gives libtorch the threads asked for.
+fn load_estimator(model: &Path, args: &InferenceArgs) -> Result<Estimator> {
+    tch::set_num_threads(args.torch_threads);
+    let estimator = Estimator::load(model, device(args.device)?).context("cannot load the model")?;
+    Ok(if args.no_align { estimator.without_alignment() } else { estimator })
 }
 
 pub fn eval(
@@ -208,10 +227,9 @@ pub fn eval(
     split: pr3_synth::Split,
     json: bool,
     details: Option<&Path>,
-    device_arg: DeviceArg,
-    no_align: bool,
+    inference: &InferenceArgs,
 ) -> Result<()> {
-    let estimator = load_estimator(model, device_arg, no_align)?;
+    let estimator = load_estimator(model, inference)?;
     let report = evaluate_split(&estimator, dataset, split).context("evaluation failed")?;
     let m = report.metrics;
     if let Some(path) = details {
@@ -266,7 +284,7 @@ pub fn eval(
             m.n, m.ape, m.aae, m.sr, report.fps
         )?;
         // Without the alignment there is nothing to judge a pose by.
-        if let (false, Some(align)) = (no_align, estimator.checkpoint().align) {
+        if let (false, Some(align)) = (inference.no_align, estimator.checkpoint().align) {
             print_acceptance(&report, &align.accept)?;
         }
     }
@@ -333,10 +351,9 @@ pub fn predict(
     images: &[PathBuf],
     out: Option<&Path>,
     maps_dir: Option<&Path>,
-    device_arg: DeviceArg,
-    no_align: bool,
+    inference: &InferenceArgs,
 ) -> Result<()> {
-    let estimator = load_estimator(model, device_arg, no_align)?;
+    let estimator = load_estimator(model, inference)?;
     // Read everything first: a bad file fails the command before anything is written.
     let decoded = images.iter().map(|p| read_image(p)).collect::<Result<Vec<_>, _>>()?;
     let accept = estimator.checkpoint().align.map(|a| a.accept).unwrap_or_default();

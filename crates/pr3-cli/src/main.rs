@@ -117,11 +117,8 @@ enum Command {
         /// Also write per-image predictions and errors to this CSV.
         #[arg(long)]
         details: Option<PathBuf>,
-        #[arg(long, value_enum, default_value = "cpu")]
-        device: DeviceArg,
-        /// The network's pose alone: skip the model's template alignment.
-        #[arg(long)]
-        no_align: bool,
+        #[command(flatten)]
+        inference: commands::InferenceArgs,
     },
     /// Predict poses of images; CSV `file,u,v,theta_deg` in each image's native pixels.
     Predict {
@@ -136,11 +133,8 @@ enum Command {
         /// Also write each image's foreground and heatmap outputs as PNGs here.
         #[arg(long)]
         maps: Option<PathBuf>,
-        #[arg(long, value_enum, default_value = "cpu")]
-        device: DeviceArg,
-        /// The network's pose alone: skip the model's template alignment.
-        #[arg(long)]
-        no_align: bool,
+        #[command(flatten)]
+        inference: commands::InferenceArgs,
     },
     /// Write N synthetic samples with labels, masks and overlay pictures.
     Synth {
@@ -176,11 +170,11 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Train(args) => commands::train(args),
-        Command::Eval { model, dataset, split, json, details, device, no_align } => {
-            commands::eval(&model, &dataset, split.into(), json, details.as_deref(), device, no_align)
+        Command::Eval { model, dataset, split, json, details, inference } => {
+            commands::eval(&model, &dataset, split.into(), json, details.as_deref(), &inference)
         }
-        Command::Predict { model, images, out, maps, device, no_align } => {
-            commands::predict(&model, &images, out.as_deref(), maps.as_deref(), device, no_align)
+        Command::Predict { model, images, out, maps, inference } => {
+            commands::predict(&model, &images, out.as_deref(), maps.as_deref(), &inference)
         }
         Command::Synth { dataset, out, n, preset, synthesis, seed } => {
             commands::synth(&dataset, &out, n, preset, synthesis, seed)

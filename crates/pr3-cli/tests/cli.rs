@@ -57,6 +57,11 @@ fn predict_and_eval_refuse_bad_files() {
     assert!(!ok && err.contains("no-model") && err.contains("model folder not found"), "{err}");
     let (ok, _, err) = pr3(&["eval", "--model", &missing_model, "--dataset", "."]);
     assert!(!ok && err.contains("model folder not found"), "{err}");
+    // libtorch needs at least one thread; zero is refused by name, not passed on.
+    for (command, input) in [("eval", "--dataset"), ("predict", "--images")] {
+        let (ok, _, err) = pr3(&[command, "--model", &missing_model, input, ".", "--torch-threads", "0"]);
+        assert!(!ok && err.contains("--torch-threads") && err.contains("'0'"), "{command}: {err}");
+    }
 }
 
 /// An untrained but complete model folder for the toy data set (no training steps).
