@@ -2,6 +2,7 @@
 
 use pr3_net::checkpoint::{load_checkpoint, save_checkpoint, Checkpoint, WEIGHTS_FILE};
 use pr3_net::{Estimator, NetConfig, NetError, PoseHead, Pr3Net};
+use rand::{rngs::StdRng, Rng, SeedableRng};
 use tch::{nn, Device, Kind, Tensor};
 
 fn config(width: u32, height: u32) -> NetConfig {
@@ -140,25 +141,18 @@ fn a_model_that_aligns_needs_its_template() {
 fn a_config_read_and_written_again_keeps_every_float_to_the_bit() {
     let dir = tempfile::tempdir().unwrap();
     let mut cfg = config(64, 48);
-    // Values of every magnitude the config holds, from a fixed sequence (xorshift).
-    let mut state = 0x9e37_79b9_7f4a_7c15u64;
-    let mut next = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        state
-    };
-    cfg.keypoint_offsets_deg = (0..2000).map(|_| (next() >> 11) as f64 / (1u64 << 53) as f64 * 360.0).collect();
-    cfg.keypoint_distances_px =
-        (0..2000).map(|i| (next() >> 11) as f64 / (1u64 << 53) as f64 * 10f64.powi(i % 12 - 6)).collect();
+    // Values of every magnitude the config holds, from a seeded generator.
+    let mut rng = StdRng::seed_from_u64(7);
+    cfg.keypoint_offsets_deg = (0..2000).map(|_| rng.gen::<f64>() * 360.0).collect();
+    cfg.keypoint_distances_px = (0..2000).map(|i| rng.gen::<f64>() * 10f64.powi(i % 12 - 6)).collect();
     cfg.heatmaps = 2001; // the reference point, then one per keypoint
     let checkpoint = Checkpoint::new(cfg.clone(), "toy".into(), (128, 96));
     pr3_net::checkpoint::write_config(dir.path(), &checkpoint).unwrap();
     let read = pr3_net::checkpoint::read_checkpoint(dir.path()).unwrap();
-    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-    let changed = cfg.keypoint_offsets_deg.iter().zip(&read.net.keypoint_offsets_deg).filter(|(a, b)| a != b).count()
-        + cfg.keypoint_distances_px.iter().zip(&read.net.keypoint_distances_px).filter(|(a, b)| a != b).count();
+    let (written, read) = (cfg.keypoint_offsets_deg.iter().chain(&cfg.keypoint_distances_px), read.net);
+    let changed = written
+        .zip(read.keypoint_offsets_deg.iter().chain(&read.keypoint_distances_px))
+        .filter(|(a, b)| a.to_bits() != b.to_bits())
+        .count();
     assert_eq!(changed, 0, "{changed} of 4000 floats changed in a write and a read");
-    assert_eq!(bits(&read.net.keypoint_offsets_deg), bits(&cfg.keypoint_offsets_deg));
-    assert_eq!(bits(&read.net.keypoint_distances_px), bits(&cfg.keypoint_distances_px));
 }
