@@ -12,11 +12,24 @@
 use anyhow::{anyhow, bail, Context, Result};
 use pr3_align::{align, AlignConfig, AngleSearch, Template};
 use pr3_synth::dataset::read_image;
-use pr3_synth::{Dataset, Split};
+use pr3_synth::Split;
+use pr3_train::evaluate_split;
 use pr3_types::PoseErrors;
 use std::path::PathBuf;
+use std::process::ExitCode;
 
-fn main() -> Result<()> {
+fn main() -> ExitCode {
+    match run() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            // The cause chain on one line, as `pr3` prints it, not a backtrace.
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let [model, dataset, rest @ ..] = args.as_slice() else {
         return Err(anyhow!("usage: failure_kind MODEL_DIR DATASET_DIR [val|test]"));
@@ -38,15 +51,12 @@ fn main() -> Result<()> {
         global_below: None,
         ..cfg
     };
+    // The pipeline's poses and errors exactly as `pr3 eval` has them.
+    let report = evaluate_split(&estimator, &PathBuf::from(dataset), split)?;
     println!("file,found_score,label_score,kind,found_px,found_deg,label_window_px,label_window_deg");
-    for item in Dataset::labeled_split(&PathBuf::from(dataset), split)? {
+    for (item, estimate, found) in report.items.iter().filter(|(_, _, errors)| !errors.success()) {
         let image = read_image(&item.path)?;
         let size = (image.width(), image.height());
-        let estimate = estimator.estimate_one(&image)?;
-        let found = PoseErrors::measure(&estimate.pose, &item.pose, size, symmetry);
-        if found.success() {
-            continue;
-        }
         let found_score = estimate.alignment.map_or(f64::NAN, |a| a.score);
         let at_label = align(&template, &image.to_rgb8(), &item.pose, &near);
         let window = PoseErrors::measure(&at_label.pose, &item.pose, size, symmetry);
