@@ -29,5 +29,5 @@ pub use reference::{
     asymmetric_part_height, cell_heights, fit_reference_offset, gamma_from_cells, reference_offset_from_cells,
     silhouette_for, Anchor, CellHeight, ReferenceFit, SceneHeights,
 };
-pub use search::{align, align_judged, Acceptance, AlignConfig, Alignment, AngleSearch, Doubt, NetworkBand};
+pub use search::{align, align_judged, Acceptance, AlignConfig, Alignment, AngleSearch, Doubt};
 pub use template::{ParallaxModel, Silhouette, Template, TemplateLevel, TemplatePoint};

@@ -20,20 +20,6 @@ pub enum AngleSearch {
     Around { half_range_deg: f64 },
 }
 
-/// When the network's angle is trusted enough to confine the search to angles near
-/// it: the template's score alone, under an occluder or for an object whose two
-/// ends look alike, can prefer a wrong angle (a head-to-tail flip) that the
-/// network's keypoints, which see the whole object's shape, do not take.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct NetworkBand {
-    /// The farthest a network keypoint may lie from where the network's pose puts it
-    /// (input pixels, `pr3_net::NetworkPose::keypoint_residual_px`) for that angle to
-    /// be trusted.
-    pub max_residual_px: f64,
-    /// The coarse search's angles where trusted: the network's ± this.
-    pub half_range_deg: f64,
-}
-
 /// How [`align`] searches.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct AlignConfig {
@@ -89,23 +75,6 @@ pub struct AlignConfig {
     /// When a pose found is too doubtful to act on (see [`Alignment::doubt`]).
     #[serde(default)]
     pub accept: Acceptance,
-    /// Where the network's angle confines the search (`None`: never; `angles` as set).
-    #[serde(default)]
-    pub network_band: Option<NetworkBand>,
-}
-
-impl AlignConfig {
-    /// This configuration for one image whose network pose has the given keypoint
-    /// residual: its angles confined to the network's band where every keypoint lies
-    /// within [`NetworkBand::max_residual_px`] of its place, as they are otherwise.
-    pub fn for_network(&self, keypoint_residual_px: Option<f64>) -> AlignConfig {
-        match (self.network_band, keypoint_residual_px) {
-            (Some(band), Some(residual)) if residual <= band.max_residual_px => {
-                AlignConfig { angles: AngleSearch::Around { half_range_deg: band.half_range_deg }, ..*self }
-            }
-            _ => *self,
-        }
-    }
 }
 
 /// The least an alignment must show for its pose to be acted on.
@@ -266,7 +235,6 @@ impl Default for AlignConfig {
             global_below: default_global_below(),
             parallax: ParallaxModel::default(),
             accept: Acceptance::default(),
-            network_band: None,
         }
     }
 }

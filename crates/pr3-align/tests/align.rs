@@ -2,7 +2,7 @@
 //! that is off in position and arbitrary in angle, under a change of light.
 
 use image::{GrayImage, Rgb, RgbImage};
-use pr3_align::{align, AlignConfig, AngleSearch, NetworkBand, Template};
+use pr3_align::{align, AlignConfig, AngleSearch, Template};
 use pr3_types::{angle_error_deg, ImagePose};
 
 const W: u32 = 320;
@@ -99,27 +99,6 @@ fn band_search_stays_near_the_prior_angle() {
     // Outside the band the true angle cannot be reached: the answer stays in it.
     let far = align(&template, &image, &ImagePose::new(120.0, 140.0, 275.0), &cfg);
     assert!(angle_error_deg(far.pose.theta_deg, 275.0, 1) <= 31.0, "{:?}", far.pose);
-}
-
-#[test]
-fn the_network_band_confines_the_angles_only_where_the_keypoints_agree() {
-    let template = template();
-    let truth = ImagePose::new(160.0, 120.0, 95.0);
-    let (image, _) = render(truth, 1.0, 0.0, [0.3, 0.3, 0.3]);
-    let band = NetworkBand { max_residual_px: 1.0, half_range_deg: 20.0 };
-    let cfg = AlignConfig { network_band: Some(band), ..AlignConfig::default() };
-    // A network pose a half turn off: where its keypoints agree it is trusted, and
-    // the search stays within its band; where they do not (or nothing says), the
-    // whole turn is searched and the truth found.
-    let network = ImagePose::new(165.0, 116.0, 275.0);
-    let trusted = align(&template, &image, &network, &cfg.for_network(Some(0.5)));
-    assert!(angle_error_deg(trusted.pose.theta_deg, 275.0, 1) <= 21.0, "{:?}", trusted.pose);
-    for residual in [Some(3.0), None] {
-        let full = align(&template, &image, &network, &cfg.for_network(residual));
-        assert!(angle_error_deg(full.pose.theta_deg, truth.theta_deg, 1) < 0.5, "residual {residual:?}: {:?}", full.pose);
-    }
-    // Without a band the residual changes nothing.
-    assert_eq!(AlignConfig::default().for_network(Some(0.0)), AlignConfig::default());
 }
 
 #[test]

@@ -245,7 +245,6 @@ pub fn eval(
             "net_u",
             "net_v",
             "net_theta_deg",
-            "net_keypoint_residual_px",
             "align_score",
             "angle_margin",
             "part_score",
@@ -254,7 +253,7 @@ pub fn eval(
             "doubt",
         ])?;
         for (item, est, e) in &report.items {
-            let (p, n) = (est.pose, est.network.pose);
+            let (p, n) = (est.pose, est.network);
             w.write_record([
                 item.file.clone(),
                 format!("{:.4}", p.u),
@@ -266,7 +265,6 @@ pub fn eval(
                 format!("{:.4}", n.u),
                 format!("{:.4}", n.v),
                 format!("{:.4}", n.theta_deg),
-                fixed4(est.network.keypoint_residual_px),
                 fixed4(est.alignment.map(|a| a.score)),
                 fixed4(est.alignment.and_then(|a| a.angle_margin)),
                 fixed4(est.alignment.and_then(|a| a.part_score)),

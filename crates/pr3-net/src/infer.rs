@@ -9,7 +9,7 @@
 //! them together for the CLI and evaluation; both paths run the same code.
 
 use crate::checkpoint::{load_checkpoint, Checkpoint, TEMPLATE_DIR};
-use crate::decode::{decode_maps, NetworkPose};
+use crate::decode::decode_maps;
 use crate::preprocess::{frame_for, frames_to_tensor};
 use crate::{NetConfig, NetError, PoseHead, Pr3Net};
 use image::{DynamicImage, RgbImage};
@@ -47,8 +47,8 @@ pub struct Model {
 pub struct Estimate {
     /// The final pose, native pixels.
     pub pose: ImagePose,
-    /// The network's own pose, native pixels, and its keypoints' agreement.
-    pub network: NetworkPose,
+    /// The network's own pose, native pixels.
+    pub network: ImagePose,
     /// What the template alignment found (its score, angle margin and part score),
     /// when it ran.
     pub alignment: Option<Alignment>,
@@ -59,8 +59,8 @@ pub struct Estimate {
 
 impl Estimate {
     /// The network's pose taken as it is (no alignment ran, nothing judged it).
-    pub fn unaligned(network: NetworkPose) -> Self {
-        Self { pose: network.pose, network, alignment: None, doubt: None }
+    pub fn unaligned(network: ImagePose) -> Self {
+        Self { pose: network, network, alignment: None, doubt: None }
     }
 }
 
@@ -93,7 +93,7 @@ impl Network {
     }
 
     /// The network's poses for `frames`, batched, in input pixels.
-    pub fn poses(&self, frames: &[&GrayFrame]) -> Result<Vec<NetworkPose>, NetError> {
+    pub fn poses(&self, frames: &[&GrayFrame]) -> Result<Vec<ImagePose>, NetError> {
         if frames.is_empty() {
             return Ok(Vec::new());
         }
@@ -108,14 +108,14 @@ impl Network {
     }
 
     /// The network's pose for one image, in that image's native pixels.
-    pub fn pose(&self, image: &DynamicImage) -> Result<NetworkPose, NetError> {
+    pub fn pose(&self, image: &DynamicImage) -> Result<ImagePose, NetError> {
         let frame = self.frame(image);
         let pose = self.poses(&[&frame])?[0];
         Ok(self.to_native(&pose, (image.width(), image.height())))
     }
 
     /// A pose in input pixels rescaled to an image of `native` size.
-    pub fn to_native(&self, pose: &NetworkPose, native: (u32, u32)) -> NetworkPose {
+    pub fn to_native(&self, pose: &ImagePose, native: (u32, u32)) -> ImagePose {
         pose.rescaled((self.config.input_width, self.config.input_height), native)
     }
 
@@ -154,9 +154,8 @@ impl Aligner {
 
     /// Aligns the template at `network` (native pixels of `image`) and judges the
     /// pose found.
-    pub fn estimate(&self, image: &RgbImage, network: NetworkPose) -> Estimate {
-        let config = self.config.for_network(network.keypoint_residual_px);
-        let found = align_judged(&self.template, image, &network.pose, &config);
+    pub fn estimate(&self, image: &RgbImage, network: ImagePose) -> Estimate {
+        let found = align_judged(&self.template, image, &network, &self.config);
         Estimate { pose: found.pose, network, alignment: Some(found), doubt: found.doubt(&self.config.accept) }
     }
 }
@@ -206,7 +205,7 @@ impl Estimator {
 
 /// Runs `net` in evaluation mode on an N×1×H×W input and returns poses in input
 /// pixels, decoded by the configured head.
-pub fn estimate_input_frame(net: &Pr3Net, input: &tch::Tensor) -> Result<Vec<NetworkPose>, NetError> {
+pub fn estimate_input_frame(net: &Pr3Net, input: &tch::Tensor) -> Result<Vec<ImagePose>, NetError> {
     let cfg = net.config();
     let heatmap = cfg.head == PoseHead::Heatmap;
     tch::no_grad(|| {
@@ -218,7 +217,7 @@ pub fn estimate_input_frame(net: &Pr3Net, input: &tch::Tensor) -> Result<Vec<Net
                 let maps = net.readable_maps(&maps).to_device(Device::Cpu);
                 rows.iter().enumerate().map(|(i, r)| decode_maps(&maps.get(i as i64), cfg, r[2])).collect()
             }
-            _ => Ok(rows.iter().map(|r| NetworkPose::bare(ImagePose::new(r[0], r[1], r[2]))).collect()),
+            _ => Ok(rows.iter().map(|r| ImagePose::new(r[0], r[1], r[2])).collect()),
         }
     })
 }

@@ -13,7 +13,6 @@ pub mod preprocess;
 
 pub use checkpoint::{load_checkpoint, save_checkpoint, Checkpoint};
 pub use config::{NetConfig, PoseHead};
-pub use decode::NetworkPose;
 pub use error::NetError;
 pub use infer::{Aligner, Estimate, Estimator, Model, Network};
 pub use model::{NetOutput, Pr3Net};

@@ -129,7 +129,7 @@ fn a_model_that_aligns_needs_its_template() {
     assert!(!estimator.aligns());
     let image = image::DynamicImage::new_rgb8(128, 96);
     let estimate = estimator.estimate_one(&image).unwrap();
-    assert_eq!(estimate.pose, estimate.network.pose);
+    assert_eq!(estimate.pose, estimate.network);
     assert!(estimate.alignment.is_none());
 }
 

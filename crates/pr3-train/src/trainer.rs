@@ -354,7 +354,7 @@ pub fn validate(
         let batch = Batch::new(chunk, device);
         let predicted = estimate_input_frame(net, &batch.images)?;
         for (p, s) in predicted.iter().zip(chunk) {
-            errors.push(PoseErrors::measure(&p.pose, &s.pose, input, symmetry));
+            errors.push(PoseErrors::measure(p, &s.pose, input, symmetry));
         }
     }
     PoseMetrics::aggregate(&errors).ok_or_else(|| TrainError::Invalid("the validation split is empty".into()))

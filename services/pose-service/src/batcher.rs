@@ -10,8 +10,8 @@
 use crate::error::PoseError;
 use crossbeam_channel::{RecvTimeoutError, TrySendError};
 use pr3_grpc::Deadline;
-use pr3_net::{Network, NetworkPose};
-use pr3_types::GrayFrame;
+use pr3_net::Network;
+use pr3_types::{GrayFrame, ImagePose};
 use std::panic::AssertUnwindSafe;
 use std::time::{Duration, Instant};
 use tokio::sync::oneshot;
@@ -36,8 +36,8 @@ impl Default for BatchConfig {
 /// What the network said about one request.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct NetworkAnswer {
-    /// The network's pose, in network-input pixels, and its keypoints' agreement.
-    pub pose: NetworkPose,
+    /// The network's pose, in network-input pixels.
+    pub pose: ImagePose,
     /// How many requests ran in the same batch.
     pub batch_size: usize,
 }

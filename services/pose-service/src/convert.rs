@@ -104,7 +104,7 @@ impl From<PoseAnswer> for proto::EstimatePoseResponse {
             reason: answer.reason,
             model: Some(proto::ModelRef::from(&answer.model)),
             inference_time: prost_types::Duration::try_from(answer.elapsed).ok(),
-            network_pose: Some(pose_to_proto(&answer.estimate.network.pose)),
+            network_pose: Some(pose_to_proto(&answer.estimate.network)),
             angle_margin: alignment.and_then(|a| a.angle_margin),
             part_score: alignment.and_then(|a| a.part_score),
             batch_size: answer.batch_size as u32,

@@ -85,7 +85,7 @@ mod tests {
             twin_margin: None,
             position_margin: None,
         };
-        Estimate { pose, network: pr3_net::NetworkPose::bare(pose), alignment: Some(alignment), doubt: alignment.doubt(&Acceptance::default()) }
+        Estimate { pose, network: pose, alignment: Some(alignment), doubt: alignment.doubt(&Acceptance::default()) }
     }
 
     #[test]

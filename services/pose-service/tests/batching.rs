@@ -39,7 +39,7 @@ async fn a_flood_is_batched_and_beyond_the_queue_refused_at_once() {
                 largest_batch = largest_batch.max(answer.batch_size);
                 // Batched or alone, the same network pose (to well under a pixel).
                 let expected = alone[i % alone.len()];
-                assert!((answer.pose.pose.u - expected.pose.u).abs() < 1e-3 && (answer.pose.pose.v - expected.pose.v).abs() < 1e-3);
+                assert!((answer.pose.u - expected.u).abs() < 1e-3 && (answer.pose.v - expected.v).abs() < 1e-3);
             }
             Err(PoseError::QueueFull { capacity, .. }) => {
                 assert_eq!(capacity, 16);
