@@ -210,6 +210,18 @@ mod tests {
     }
 
     #[test]
+    fn a_block_with_two_alike_ends_decodes_on_its_half_turn() {
+        // Symmetry order 2: the keypoint is drawn at both of its turned copies.
+        let config = NetConfig { symmetry_order: 2, ..heatmap_config(vec![0.0], vec![12.0]) };
+        let (u, v, t) = (30.6, 24.2, 160.0f64);
+        let copy = |deg: f64| gaussian(48, 64, u + 12.0 * deg.to_radians().cos(), v - 12.0 * deg.to_radians().sin());
+        let zeros = Tensor::zeros([48, 64], (tch::Kind::Float, tch::Device::Cpu));
+        let maps = Tensor::stack(&[zeros, gaussian(48, 64, u, v), copy(t) + copy(t + 180.0)], 0);
+        let pose = decode_maps(&maps, &config, 0.0).unwrap();
+        assert!(pr3_types::angle_error_deg(pose.theta_deg, t, 2) < 0.5, "{pose:?}");
+    }
+
+    #[test]
     fn decodes_position_and_angle_from_keypoints() {
         // Annotated: reference (20, 20), keypoint 10 px along θ = 30°.
         let (t0, r) = (30.0f64, 10.0);
