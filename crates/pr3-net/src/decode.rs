@@ -12,9 +12,10 @@
 //! tail after the quick preset); the peak of such a ring lies anywhere on it, and
 //! a mean of peaks is ruled by whichever ring is flattest. A block's corner drawn
 //! as an arc over the whole end is off by the corner's offset at its peak, but
-//! puts the end's direction where the other keypoints agree (bench/RESULTS.md,
-//! session 20: the network's own SR on the val splits, peaks → likelihoods: duck
-//! 18 → 28 %, mug 55 → 78 %, jenga 61 → 84 %).
+//! puts the end's direction where the other keypoints agree. The network's own SR
+//! on the five val splits, peaks → likelihoods (bench/RESULTS.md, session 20):
+//! 0-15 → 4-19 % after the quick preset, 2-61 → 17-85 % after 5000 softmax steps;
+//! the aligned poses do not change (the alignment searches every angle).
 
 use crate::preprocess::tensor_to_frame;
 use crate::{NetConfig, NetError};
