@@ -60,7 +60,8 @@ pub fn decode_maps(maps: &Tensor, config: &NetConfig, fallback_theta: f64) -> Re
         }
         any = true;
     }
-    let theta = if any { refined_angle(&rings, most_likely_angle(&log_likelihood)) / f64::from(k) } else { fallback_theta };
+    let theta =
+        if any { refined_angle(&rings, most_likely_angle(&log_likelihood)) / f64::from(k) } else { fallback_theta };
     Ok(ImagePose::new(reference.u, reference.v, theta))
 }
 
@@ -116,7 +117,9 @@ fn most_likely_angle(log_likelihood: &[f64; BINS]) -> f64 {
 /// window jumps over whole pixels: either leaves a clean blob a degree or two off).
 fn refined_angle(rings: &[Vec<(f64, f64)>], mode: f64) -> f64 {
     let width = SMOOTH_BINS as f64 * BIN_DEG;
-    // Beyond three kernel widths a pixel weighs under 1 % of one at the centre.
+    // Beyond three kernel widths a pixel weighs under 1 % of one at the centre. The
+    // shift from the best bin's centre to its mode is a fraction of a width on a
+    // peak, so the pixels that can count are picked once, a width beyond the reach.
     let reach = 3.0 * width;
     let points: Vec<(f64, f64, f64)> = rings
         .iter()
