@@ -207,7 +207,11 @@ pub(crate) fn score_continuous(
     delta_deg: f64,
     parallax: &Parallax,
 ) -> f32 {
-    let place = Placement::new(u, v, delta_deg, parallax);
+    score_placed(level, plane, &Placement::new(u, v, delta_deg, parallax))
+}
+
+/// ZNCC of the template placed by `place`, bilinear sampling.
+pub(crate) fn score_placed(level: &TemplateLevel, plane: &Plane, place: &Placement) -> f32 {
     combine(level, |range| {
         let mut sums = Sums::default();
         for p in &level.points[range] {
@@ -218,12 +222,14 @@ pub(crate) fn score_continuous(
 }
 
 /// The template placed with its reference point at continuous level coordinates
-/// (u, v), turned by `delta_deg` and displaced by the parallax.
+/// (u, v), turned by `delta_deg`, magnified and displaced by the parallax.
 pub(crate) struct Placement<'a> {
     u: f32,
     v: f32,
     sin: f32,
     cos: f32,
+    /// The magnification times (cos, sin): the offsets' turn and scale at once.
+    turn: (f32, f32),
     /// [`Parallax::lever`] at this turn, once per placement.
     lever: (f32, f32),
     parallax: &'a Parallax,
@@ -231,9 +237,17 @@ pub(crate) struct Placement<'a> {
 
 impl<'a> Placement<'a> {
     pub(crate) fn new(u: f64, v: f64, delta_deg: f64, parallax: &'a Parallax) -> Self {
+        Self::magnified(u, v, delta_deg, 1.0, parallax)
+    }
+
+    /// The template's offsets scaled by `scale` about its reference point as well (the
+    /// camera nearer or farther than in the annotated view); the parallax stays the
+    /// model's.
+    pub(crate) fn magnified(u: f64, v: f64, delta_deg: f64, scale: f64, parallax: &'a Parallax) -> Self {
         let (s, c) = delta_deg.to_radians().sin_cos();
         let (sin, cos) = (s as f32, c as f32);
-        Self { u: u as f32, v: v as f32, sin, cos, lever: parallax.lever((cos, sin)), parallax }
+        let turn = ((scale * c) as f32, (scale * s) as f32);
+        Self { u: u as f32, v: v as f32, sin, cos, turn, lever: parallax.lever((cos, sin)), parallax }
     }
 
     /// The plane's features under point `p`, bilinear.
@@ -241,8 +255,9 @@ impl<'a> Placement<'a> {
     pub(crate) fn sample(&self, plane: &Plane, p: &TemplatePoint) -> [f32; 4] {
         let h = self.parallax.height(p, (self.cos, self.sin));
         let (px, py) = (self.lever.0 * h, self.lever.1 * h);
-        let x = self.u + self.cos * p.dx + self.sin * p.dy + px;
-        let y = self.v - self.sin * p.dx + self.cos * p.dy + py;
+        let (c, s) = self.turn;
+        let x = self.u + c * p.dx + s * p.dy + px;
+        let y = self.v - s * p.dx + c * p.dy + py;
         plane.bilinear(x, y)
     }
 }

@@ -2,6 +2,7 @@
 
 use crate::part::angle_from_part;
 use crate::pyramid::{resized, Features, Plane, Pyramid};
+use crate::scale::refine_scale;
 use crate::score::{score_continuous, score_lattice, LatticeOffsets};
 use crate::slide::{slide, take_if_better};
 use crate::template::{ParallaxModel, Template};
@@ -63,6 +64,11 @@ pub struct AlignConfig {
     /// the part's. An object without such a part is aligned as without it.
     #[serde(default)]
     pub angle_from_asymmetry: bool,
+    /// Refine the found pose once more with the view's magnification free (the
+    /// camera's height changes it by a few per cent from image to image; see
+    /// `scale.rs`). The score the acceptance judges stays the unmagnified one's.
+    #[serde(default = "default_refine_scale")]
+    pub refine_scale: bool,
     /// When the best pose in the window scores below this, the whole image is
     /// searched as well and the better result kept: the network then most likely
     /// looked at something else (a distractor, a shadow). `None`: the window only.
@@ -220,6 +226,10 @@ fn default_global_below() -> Option<f64> {
     Some(0.45)
 }
 
+fn default_refine_scale() -> bool {
+    true
+}
+
 impl Default for AlignConfig {
     fn default() -> Self {
         Self {
@@ -232,6 +242,7 @@ impl Default for AlignConfig {
             centre_weight: default_centre_weight(),
             angle_weight: 0.0,
             angle_from_asymmetry: false,
+            refine_scale: default_refine_scale(),
             global_below: default_global_below(),
             parallax: ParallaxModel::default(),
             accept: Acceptance::default(),
@@ -266,6 +277,9 @@ pub struct Alignment {
     /// image tells this position from one slid along the object (a block whose end
     /// is hidden). Measured by [`align_judged`].
     pub position_margin: Option<f64>,
+    /// The view's magnification relative to the annotated one's, as the last
+    /// refinement found it (1 without `AlignConfig::refine_scale`).
+    pub scale: f64,
 }
 
 impl Alignment {
@@ -336,7 +350,8 @@ fn align_with(template: &Template, image: &RgbImage, prior: &ImagePose, cfg: &Al
         }
     }
     let plane = pyramid.level(template.finest);
-    let scale = f64::from(1u32 << template.finest);
+    // Native pixels per finest-level pixel.
+    let level_px = f64::from(1u32 << template.finest);
     // A rival must stand where it would be a failure, were it the truth.
     let slide_min_px = SUCCESS_THRESHOLD * f64::from(native.0) / f64::from(METRIC_SCALE.0);
     let slid_from = best;
@@ -366,8 +381,17 @@ fn align_with(template: &Template, image: &RgbImage, prior: &ImagePose, cfg: &Al
         let slid = if unmoved { slid } else { slide(template, &pyramid, &best, slide_min_px) };
         f64::from(slid.margin())
     });
-    let pose = ImagePose::new(best.u * scale, best.v * scale, best.theta).rescaled(native, own);
-    Alignment { pose, score: f64::from(best.score), angle_margin, part_score, twin_margin, position_margin }
+    // The pose from the magnified template; the score, which the acceptance and the
+    // margins judge, stays the unmagnified one's, which their thresholds were set on.
+    let (found, scale) = if cfg.refine_scale {
+        let turn_fixed = template.asymmetric().is_some() && cfg.angle_from_asymmetry;
+        let scaled = refine_scale(template, plane, template.finest, &best, turn_fixed);
+        (scaled.candidate, scaled.scale)
+    } else {
+        (best, 1.0)
+    };
+    let pose = ImagePose::new(found.u * level_px, found.v * level_px, found.theta).rescaled(native, own);
+    Alignment { pose, score: f64::from(best.score), angle_margin, part_score, twin_margin, position_margin, scale }
 }
 
 /// How far the half-turn twin's angle may lie from exactly half a turn, degrees
@@ -378,9 +402,10 @@ const TWIN_HALF_RANGE_DEG: f64 = 15.0;
 /// coordinates), its position searched anew, coarse to fine, within the object's
 /// radius: a flipped object matched on its visible half stands elsewhere.
 fn half_turn_twin(template: &Template, pyramid: &Pyramid, best: &Candidate, cfg: &AlignConfig) -> f32 {
-    let scale = f64::from(1u32 << template.finest);
-    let radius = f64::from(template.level(template.finest).radius) * scale;
-    let prior = ImagePose::new(best.u * scale, best.v * scale, best.theta + 180.0);
+    // Native pixels per finest-level pixel.
+    let level_px = f64::from(1u32 << template.finest);
+    let radius = f64::from(template.level(template.finest).radius) * level_px;
+    let prior = ImagePose::new(best.u * level_px, best.v * level_px, best.theta + 180.0);
     let twin = AlignConfig {
         search_radius_px: radius,
         angles: AngleSearch::Around { half_range_deg: TWIN_HALF_RANGE_DEG },
@@ -535,15 +560,28 @@ pub(crate) fn refine_axes(
     axes: &[usize],
     score: impl Fn(f64, f64, f64) -> f32,
 ) -> Candidate {
-    let mut p = [c.u, c.v, c.theta];
-    let mut best = c.score;
+    let (p, best) = ascend([c.u, c.v, c.theta], c.score, h, axes, |p| score(p[0], p[1], p[2]));
+    Candidate { u: p[0], v: p[1], theta: p[2], score: best }
+}
+
+/// Coordinate ascent of `score` from `p` (scoring `at_p`): a parabola through three
+/// scores along each of `axes` in turn, from stencil `h`, halved each round, for
+/// three rounds. Returns the point and its score.
+pub(crate) fn ascend<const N: usize>(
+    mut p: [f64; N],
+    at_p: f32,
+    h: [f64; N],
+    axes: &[usize],
+    score: impl Fn(&[f64; N]) -> f32,
+) -> ([f64; N], f32) {
+    let mut best = at_p;
     let mut h = h;
     for _round in 0..3 {
         for &axis in axes {
             let at = |d: f64| {
                 let mut q = p;
                 q[axis] += d;
-                score(q[0], q[1], q[2])
+                score(&q)
             };
             let (minus, plus) = (at(-h[axis]), at(h[axis]));
             let curvature = minus - 2.0 * best + plus;
@@ -563,5 +601,5 @@ pub(crate) fn refine_axes(
         }
         h = h.map(|x| x * 0.5);
     }
-    Candidate { u: p[0], v: p[1], theta: p[2], score: best }
+    (p, best)
 }

@@ -2,7 +2,7 @@
 //! that is off in position and arbitrary in angle, under a change of light.
 
 use image::{GrayImage, Rgb, RgbImage};
-use pr3_align::{align, AlignConfig, AngleSearch, Template};
+use pr3_align::{align, AlignConfig, Alignment, AngleSearch, Template};
 use pr3_types::{angle_error_deg, ImagePose};
 
 const W: u32 = 320;
@@ -584,4 +584,43 @@ fn the_search_on_several_threads_finds_exactly_what_one_thread_finds() {
     for threads in [2, 3, 8] {
         assert_eq!(on(threads), one, "{threads} threads");
     }
+}
+
+/// An elliptic body with a stripe and a spot off its axes (features on one side of
+/// the reference point), drawn magnified by `scale` about its centre.
+fn striped_body(pose: ImagePose, scale: f64) -> (RgbImage, GrayImage) {
+    let (s, c) = pose.theta_deg.to_radians().sin_cos();
+    paint_object(pose, |_, _, (du, dv)| {
+        let (du, dv) = (du / scale, dv / scale);
+        let (a, b) = (c * du - s * dv, s * du + c * dv);
+        let body = (a / 36.0).powi(2) + (b / 22.0).powi(2) <= 1.0;
+        let stripe = (b - 8.0).abs() < 3.0 && a.abs() < 30.0;
+        let spot = (a - 20.0).hypot(b + 6.0) < 6.0;
+        body.then_some(if spot {
+            [40.0, 40.0, 60.0]
+        } else if stripe {
+            [220.0, 60.0, 40.0]
+        } else {
+            [230.0, 210.0, 80.0 + a]
+        })
+    })
+}
+
+#[test]
+fn a_view_magnified_by_a_nearer_camera_is_found_at_its_centre_and_scale() {
+    // The camera 3 % nearer than in the annotated view magnifies the object by 3 %.
+    let annotated = ImagePose::new(150.0, 110.0, 20.0);
+    let (image, mask) = striped_body(annotated, 1.0);
+    let cfg = AlignConfig::default();
+    let template = Template::new(&image, &mask, annotated, 1, &cfg).expect("template builds");
+    let truth = ImagePose::new(165.0, 125.0, 45.0);
+    let (image, _) = striped_body(truth, 1.03);
+    let found = align(&template, &image, &truth, &cfg);
+    assert!((found.scale - 1.03).abs() < 0.006, "{found:?}");
+    // The template of the annotated size settles where its features line up best,
+    // off the centre (here 0.21 px; the magnified one 0.13 px).
+    let rigid = align(&template, &image, &truth, &AlignConfig { refine_scale: false, ..cfg });
+    assert_eq!(rigid.scale, 1.0);
+    let off = |a: &Alignment| (a.pose.u - truth.u).hypot(a.pose.v - truth.v);
+    assert!(off(&found) < 0.75 * off(&rigid), "magnified {found:?}, rigid {rigid:?}");
 }
