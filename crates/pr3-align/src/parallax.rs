@@ -74,6 +74,11 @@ pub fn fit_parallax(
     mut progress: impl FnMut(usize, usize),
 ) -> ParallaxFit {
     let flat = template.clone().with_parallax(ParallaxModel::default());
+    // The poses the heights are fitted at come from the rigid template: with its
+    // magnification free as well, the fit took up part of what the heights explain
+    // (the duck's γ 2.35e-4 -> 2.52e-4 per px along u, and one test image more
+    // turned head to tail; bench/RESULTS.md, session 22).
+    let cfg = &AlignConfig { refine_scale: false, ..*cfg };
     let whole = AlignConfig { search_radius_px: f64::from(flat.native_size.0.max(flat.native_size.1)), ..*cfg };
     let centre = ImagePose::new(0.5 * f64::from(flat.native_size.0), 0.5 * f64::from(flat.native_size.1), 0.0);
     let mut starts = Vec::new();
