@@ -6,7 +6,8 @@
 //! learnt well, an unreliable θ. [`align`] searches a window around the network's
 //! position at the coarsest pyramid level over all angles (or a band around the
 //! network's angle), keeps the best few distinct candidates, refines them level by
-//! level and finishes with a sub-pixel, sub-degree parabola fit at the finest level.
+//! level and finishes with a sub-pixel, sub-degree parabola fit at the finest level,
+//! the last one with the view's magnification free as well (the camera's height).
 //! Per-channel ZNCC makes the score indifferent to gain and offset of each colour
 //! channel, which is what light and colour-temperature changes mostly are.
 
