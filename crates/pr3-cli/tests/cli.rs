@@ -112,7 +112,10 @@ fn predict_writes_native_csv_and_refuses_non_images() {
     let second = out.lines().nth(1).unwrap_or_default();
     assert!(second.starts_with("doubtful: ") && second.contains(" of 2 (score < 0.45"), "{out}");
     let header = std::fs::read_to_string(&details).unwrap().lines().next().unwrap_or_default().to_owned();
-    assert!(header.ends_with(",align_score,angle_margin,part_score,twin_margin,position_margin,scale,doubt"), "{header}");
+    assert!(
+        header.ends_with(",align_score,angle_margin,part_score,twin_margin,position_margin,scale,doubt"),
+        "{header}"
+    );
 
     // The untrained network alone is lost; its template alignment finds the
     // object. (Position only: the toy arrow's faint head leaves its angle nearly
