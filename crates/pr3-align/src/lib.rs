@@ -17,11 +17,11 @@ mod parallax;
 mod part;
 mod pyramid;
 mod reference;
+mod scale;
 mod score;
 mod search;
 mod slide;
 mod template;
-mod scale;
 
 pub use ambiguity::{angle_from_asymmetry_for, angle_weight_for, rotation_ambiguity, RotationAmbiguity};
 pub use error::AlignError;

@@ -278,8 +278,8 @@ pub struct Alignment {
     /// is hidden). Measured by [`align_judged`].
     pub position_margin: Option<f64>,
     /// The view's magnification relative to the annotated one's, as the last
-    /// refinement found it (1 without `AlignConfig::refine_scale`).
-    pub scale: f64,
+    /// refinement found it; `None` without `AlignConfig::refine_scale` (not measured).
+    pub scale: Option<f64>,
 }
 
 impl Alignment {
@@ -386,9 +386,9 @@ fn align_with(template: &Template, image: &RgbImage, prior: &ImagePose, cfg: &Al
     let (found, scale) = if cfg.refine_scale {
         let turn_fixed = template.asymmetric().is_some() && cfg.angle_from_asymmetry;
         let scaled = refine_scale(template, plane, template.finest, &best, turn_fixed);
-        (scaled.candidate, scaled.scale)
+        (scaled.candidate, Some(scaled.scale))
     } else {
-        (best, 1.0)
+        (best, None)
     };
     let pose = ImagePose::new(found.u * level_px, found.v * level_px, found.theta).rescaled(native, own);
     Alignment { pose, score: f64::from(best.score), angle_margin, part_score, twin_margin, position_margin, scale }

@@ -616,11 +616,11 @@ fn a_view_magnified_by_a_nearer_camera_is_found_at_its_centre_and_scale() {
     let truth = ImagePose::new(165.0, 125.0, 45.0);
     let (image, _) = striped_body(truth, 1.03);
     let found = align(&template, &image, &truth, &cfg);
-    assert!((found.scale - 1.03).abs() < 0.006, "{found:?}");
+    assert!(found.scale.is_some_and(|s| (s - 1.03).abs() < 0.006), "{found:?}");
     // The template of the annotated size settles where its features line up best,
     // off the centre (here 0.21 px; the magnified one 0.13 px).
     let rigid = align(&template, &image, &truth, &AlignConfig { refine_scale: false, ..cfg });
-    assert_eq!(rigid.scale, 1.0);
+    assert_eq!(rigid.scale, None);
     let off = |a: &Alignment| (a.pose.u - truth.u).hypot(a.pose.v - truth.v);
     assert!(off(&found) < 0.75 * off(&rigid), "magnified {found:?}, rigid {rigid:?}");
 }

@@ -271,7 +271,7 @@ pub fn eval(
                 fixed4(est.alignment.and_then(|a| a.part_score)),
                 fixed4(est.alignment.and_then(|a| a.twin_margin)),
                 fixed4(est.alignment.and_then(|a| a.position_margin)),
-                fixed4(est.alignment.map(|a| a.scale)),
+                fixed4(est.alignment.and_then(|a| a.scale)),
                 est.doubt.map(|d| d.as_str().to_owned()).unwrap_or_default(),
             ])?;
         }

@@ -110,7 +110,7 @@ impl From<PoseAnswer> for proto::EstimatePoseResponse {
             batch_size: answer.batch_size as u32,
             twin_margin: alignment.and_then(|a| a.twin_margin),
             position_margin: alignment.and_then(|a| a.position_margin),
-            magnification: alignment.map(|a| a.scale),
+            magnification: alignment.and_then(|a| a.scale),
         }
     }
 }

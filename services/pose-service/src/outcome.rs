@@ -84,7 +84,7 @@ mod tests {
             part_score: None,
             twin_margin: None,
             position_margin: None,
-            scale: 1.0,
+            scale: None,
         };
         Estimate { pose, network: pose, alignment: Some(alignment), doubt: alignment.doubt(&Acceptance::default()) }
     }

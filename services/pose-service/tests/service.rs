@@ -45,7 +45,7 @@ async fn poses_equal_the_estimators_and_outcomes_agree_with_the_doubt() {
         assert!((answer.score - alignment.score.clamp(0.0, 1.0)).abs() < 1e-12);
         assert_eq!(answer.angle_margin, alignment.angle_margin);
         assert_eq!((answer.twin_margin, answer.position_margin), (alignment.twin_margin, alignment.position_margin));
-        assert_eq!(answer.magnification, Some(alignment.scale));
+        assert_eq!(answer.magnification, alignment.scale);
         let outcome = Outcome::try_from(answer.outcome).unwrap();
         match expected.doubt {
             None => assert_eq!((outcome, answer.reason.as_str()), (Outcome::Found, "")),
