@@ -7,9 +7,10 @@
 //! image: a wrong γ bends the template against what the camera sees. From the
 //! poses aligned with that γ, each cell of the template then gets its own height
 //! ([`crate::cell_heights`]), and γ is the plane through them
-//! ([`crate::gamma_from_cells`]): the score's peak bends the whole interior at
+//! ([`crate::plane_through_cells`]): the score's peak bends the whole interior at
 //! once and overshoots the gradient that sets the angle right; the parts' own
-//! heights do not.
+//! heights less so, and less again when measured once more at poses aligned with
+//! their own plane, for a few rounds.
 
 use crate::search::{align, AlignConfig, AngleSearch};
 use crate::template::{ParallaxModel, Template};
@@ -25,6 +26,16 @@ const MIN_SCORE: f64 = 0.5;
 /// than any object standing in the view of a top camera has).
 const GRID: i32 = 3;
 const GRID_HEIGHT_STEP: f64 = 0.03;
+/// Rounds of aligning the images again with the cells' plane and measuring the
+/// cells anew. A cell's height is measured at poses aligned with some γ, and where
+/// the direction from the image centre runs across the object a small turn of the
+/// pose takes up part of that γ's error, so the plane comes out between the truth
+/// and the γ it was measured under (the score's peak, which overshoots): measured
+/// again under its own plane it moves toward the gradient that needs no turn. On
+/// the dev objects' val splits the plane moves < 1 % after the second round (the
+/// duck's ±5 %, its 8 cells' noise); shape_a's correct angles 0.28 -> 0.22° with
+/// the rounds (bench/RESULTS.md, session 23).
+const PLANE_ROUNDS: usize = 4;
 
 /// What [`fit_parallax`] found.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -34,8 +45,8 @@ pub struct ParallaxFit {
     /// heights that give `model.gamma` were measured.
     #[serde(default)]
     pub score_peak: [f64; 2],
-    /// Whether `model.gamma` is the cells' plane (false: too few cells fitted,
-    /// and it is `score_peak`).
+    /// Whether `model.gamma` is the cells' plane (false: too few cells with a
+    /// height to span one, and it is `score_peak`).
     #[serde(default)]
     pub from_cells: bool,
     /// Images used (first alignment score ≥ 0.5) of those given.
@@ -59,6 +70,13 @@ pub struct ParallaxFit {
     pub cells: Vec<crate::CellHeight>,
     #[serde(skip)]
     pub cells_tried: usize,
+    /// The cells of the last round (`rounds` of them after the first
+    /// measurement, see [`PLANE_ROUNDS`]), through which `model.gamma` is the
+    /// plane ([`crate::plane_through_cells`]) when `from_cells`.
+    #[serde(skip)]
+    pub plane_cells: Vec<crate::CellHeight>,
+    #[serde(default)]
+    pub rounds: usize,
     /// How the model's offset was found, when it was (see
     /// [`crate::fit_reference_offset`]; this function leaves it `None`).
     #[serde(default)]
@@ -107,6 +125,8 @@ pub fn fit_parallax(
             aligned: Vec::new(),
             cells: Vec::new(),
             cells_tried: 0,
+            plane_cells: Vec::new(),
+            rounds: 0,
             reference: None,
         };
     }
@@ -146,12 +166,26 @@ pub fn fit_parallax(
         starts.iter().map(|&(i, image, pose)| (i, align(&fitted, image, &pose, &local).pose)).collect();
     let pairs: Vec<(&RgbImage, ImagePose)> = aligned.iter().map(|&(i, pose)| (&images[i], pose)).collect();
     let (cells, cells_tried) = crate::reference::cell_heights(&fitted, &pairs);
-    let gamma = crate::reference::gamma_from_cells(&cells).filter(|g| g.iter().all(|x| x.abs() <= limit));
-    // The offset is anchored on these same cells' heights (aligning again with the
-    // plane's γ and measuring the cells anew moved the duck's offset enough to
-    // push its radial bias on val from +0.14 to +0.32 %).
-    let from_cells = gamma.is_some();
-    let gamma = gamma.unwrap_or(score_peak);
+    let within = |g: &[f64; 2]| g.iter().all(|x| x.abs() <= limit);
+    // The offset is anchored on these cells' heights, measured at the score's
+    // peak (aligning again with the plane's γ and measuring the cells anew moved
+    // the duck's offset enough to push its radial bias on val from +0.14 to
+    // +0.32 %). The plane is measured again in rounds (see PLANE_ROUNDS).
+    let plane = crate::reference::plane_through_cells(&cells).filter(within);
+    let from_cells = plane.is_some();
+    let mut gamma = plane.unwrap_or(score_peak);
+    let mut plane_cells = cells.clone();
+    let mut rounds = 0;
+    while from_cells && rounds < PLANE_ROUNDS {
+        let t = flat.clone().with_parallax(ParallaxModel { gamma, ..ParallaxModel::default() });
+        let pairs: Vec<(&RgbImage, ImagePose)> =
+            starts.iter().map(|&(_, image, pose)| (image, align(&t, image, &pose, &local).pose)).collect();
+        let (measured, _) = crate::reference::cell_heights(&t, &pairs);
+        let Some(next) = crate::reference::plane_through_cells(&measured).filter(within) else {
+            break;
+        };
+        (gamma, plane_cells, rounds) = (next, measured, rounds + 1);
+    }
     let model = ParallaxModel { gamma, ..ParallaxModel::default() };
     let score_fitted = mean_score(&interior.with_parallax(model));
     ParallaxFit {
@@ -165,6 +199,8 @@ pub fn fit_parallax(
         aligned,
         cells,
         cells_tried,
+        plane_cells,
+        rounds,
         reference: None,
     }
 }

@@ -111,7 +111,7 @@ pub struct ReferenceFit {
     /// appearance.
     pub highest_cell: f64,
     pub lowest_cell: f64,
-    /// Cells whose height could be fitted, of those with enough points.
+    /// Clear cells ([`CellHeight::is_clear`]), of those with enough points.
     pub cells_used: usize,
     pub cells: usize,
 }
@@ -161,13 +161,15 @@ pub fn fit_reference_offset(
 }
 
 /// [`fit_reference_offset`] from cell heights already measured
-/// ([`cell_heights`]; `tried`: the cells that had points enough to be tried).
+/// ([`cell_heights`]; `tried`: the cells that had points enough to be tried). Only
+/// the clear cells count: the offset rests on the highest and lowest of them, and
+/// a faint cell's height is noise there.
 pub fn reference_offset_from_cells(
     fitted: &[CellHeight],
     tried: usize,
     heights: &SceneHeights,
 ) -> Option<ReferenceFit> {
-    let fitted: Vec<f64> = fitted.iter().map(|c| c.height).collect();
+    let fitted: Vec<f64> = fitted.iter().filter(|c| c.is_clear()).map(|c| c.height).collect();
     let highest_cell = fitted.iter().copied().reduce(f64::max)?;
     let lowest_cell = fitted.iter().copied().reduce(f64::min)?;
     let (top_parallax, platform_parallax) = (heights.top_parallax(), heights.platform_parallax());
@@ -199,14 +201,29 @@ pub struct CellHeight {
     pub points: usize,
     /// Its parallax height relative to the aligned appearance (offset excluded).
     pub height: f64,
+    /// How sharply its mean correlation peaks at that height (minus the curve's
+    /// second difference per height step there, ≥ 0).
+    pub sharpness: f64,
+    /// Its best mean correlation, and how far that stands above its worst.
+    pub peak: f64,
+    pub prominence: f64,
+}
+
+impl CellHeight {
+    /// Whether the cell has structure enough for its height to be taken on its
+    /// own (a flat curve has none).
+    pub fn is_clear(&self) -> bool {
+        self.peak >= MIN_PEAK && self.prominence >= MIN_PROMINENCE
+    }
 }
 
 /// The heights of the template's cells (a GRID × GRID grid over its interior
 /// points at the finest level), each the height at which that cell's points
 /// correlate best with `images` at the poses `template` (its γ, offset ignored)
 /// aligned them to: how far the cell moves against the rest as the object moves
-/// across the view. Cells without a clear peak are left out; also returned: how
-/// many cells had enough points to be tried.
+/// across the view. Every cell whose mean correlation peaks inside the heights
+/// tried is returned, clear or faint ([`CellHeight::is_clear`]); also returned:
+/// how many cells had enough points to be tried.
 pub fn cell_heights(template: &Template, images: &[(&RgbImage, ImagePose)]) -> (Vec<CellHeight>, usize) {
     let k = template.finest;
     let interior = template.interior_only();
@@ -245,7 +262,8 @@ pub fn cell_heights(template: &Template, images: &[(&RgbImage, ImagePose)]) -> (
         .zip(&curves)
         .filter_map(|(cell, curve)| {
             let curve: Vec<f64> = curve.iter().map(|s| s / n).collect();
-            let delta = peak(&curve)? * STEP;
+            let (at, sharpness, top, prominence) = peak(&curve)?;
+            let delta = at * STEP;
             let sum = cell.iter().fold([0.0, 0.0], |[x, y], &i| {
                 [x + f64::from(level.points[i].dx) / scale, y + f64::from(level.points[i].dy) / scale]
             });
@@ -253,21 +271,32 @@ pub fn cell_heights(template: &Template, images: &[(&RgbImage, ImagePose)]) -> (
             // The model's own height there (γ·o is linear: its mean over the
             // cell's points is its value at their mean), plus the fitted change.
             let g = template.parallax.gamma;
-            Some(CellHeight { centre, points: cell.len(), height: g[0] * centre[0] + g[1] * centre[1] + delta })
+            Some(CellHeight {
+                centre,
+                points: cell.len(),
+                height: g[0] * centre[0] + g[1] * centre[1] + delta,
+                sharpness,
+                peak: top,
+                prominence,
+            })
         })
         .collect();
     (fitted, cells.len())
 }
 
-/// The parallax gradient γ of the plane through `cells` (least squares, each cell
-/// weighted by its points): the object's height profile as its parts' own heights
-/// give it. `None` with fewer than three cells or cells on one line.
+/// The parallax gradient γ of the plane through `cells` (weighted least squares):
+/// the object's height profile as its parts' own heights give it. Each cell
+/// weighs its points × its curve's sharpness, what it tells the alignment: the
+/// angle a template with this plane finds is then free of the first-order turn
+/// the residual heights would give it (with the points alone, shape_a's correct
+/// angles on val 0.33°, with the sharpness 0.22°). `None` with fewer than three
+/// cells or cells on one line.
 pub fn gamma_from_cells(cells: &[CellHeight]) -> Option<[f64; 2]> {
     use nalgebra::{DMatrix, DVector};
     if cells.len() < 3 {
         return None;
     }
-    let w: Vec<f64> = cells.iter().map(|c| (c.points as f64).sqrt()).collect();
+    let w: Vec<f64> = cells.iter().map(|c| (c.points as f64 * c.sharpness).sqrt()).collect();
     let rows: Vec<f64> = cells.iter().zip(&w).flat_map(|(c, w)| [*w, w * c.centre[0], w * c.centre[1]]).collect();
     let a = DMatrix::from_row_slice(cells.len(), 3, &rows);
     let b = DVector::from_iterator(cells.len(), cells.iter().zip(&w).map(|(c, w)| w * c.height));
@@ -279,6 +308,18 @@ pub fn gamma_from_cells(cells: &[CellHeight]) -> Option<[f64; 2]> {
     }
     let coef = svd.solve(&b, 1e-12).ok()?;
     Some([coef[1], coef[2]])
+}
+
+/// The plane [`gamma_from_cells`] through the clear cells ([`CellHeight::is_clear`])
+/// where they span one, else through every cell with a height: a face with
+/// little structure (a lacquered block's grain: two clear cells of fourteen) has
+/// no clear plane, but its many faint cells, weighted by their sharpness, still
+/// give one (jenga's val angle 1.69 -> 0.91°, against the score's peak). The
+/// clear cells first: where they span a plane the faint ones only add noise (the
+/// mug's val angle 1.20 -> 1.28° with them).
+pub fn plane_through_cells(cells: &[CellHeight]) -> Option<[f64; 2]> {
+    let clear: Vec<CellHeight> = cells.iter().filter(|c| c.is_clear()).copied().collect();
+    gamma_from_cells(&clear).or_else(|| gamma_from_cells(cells))
 }
 
 /// The points' indices grouped by a GRID × GRID grid over their bounding box; cells
@@ -340,16 +381,16 @@ fn correlation<'a>(samples: impl Iterator<Item = (&'a TemplatePoint, [f32; 4])>,
 
 /// The vertex of the parabola through the best sample and its neighbours, in steps
 /// from the curve's middle; `None` for a curve without a clear interior peak.
-fn peak(curve: &[f64]) -> Option<f64> {
+fn peak(curve: &[f64]) -> Option<(f64, f64, f64, f64)> {
     let (best, &top) = curve.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1))?;
     let bottom = curve.iter().copied().fold(f64::MAX, f64::min);
-    if top < MIN_PEAK || top - bottom < MIN_PROMINENCE || best == 0 || best + 1 == curve.len() {
+    if best == 0 || best + 1 == curve.len() {
         return None;
     }
     let (l, r) = (curve[best - 1], curve[best + 1]);
     let curvature = l - 2.0 * top + r;
     let shift = if curvature < 0.0 { (0.5 * (l - r) / curvature).clamp(-0.5, 0.5) } else { 0.0 };
-    Some(best as f64 + shift - f64::from(STEPS))
+    Some((best as f64 + shift - f64::from(STEPS), (-curvature).max(0.0), top, top - bottom))
 }
 
 /// How close (level pixels) a keypoint must come to a point of the asymmetric part

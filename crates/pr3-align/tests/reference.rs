@@ -3,8 +3,8 @@
 
 use image::{GrayImage, Rgb, RgbImage};
 use pr3_align::{
-    align, fit_parallax, fit_reference_offset, gamma_from_cells, silhouette_for, AlignConfig, Anchor, CellHeight,
-    ParallaxFit, SceneHeights, Template,
+    align, fit_parallax, fit_reference_offset, gamma_from_cells, plane_through_cells, silhouette_for, AlignConfig,
+    Anchor, CellHeight, ParallaxFit, SceneHeights, Template,
 };
 use pr3_types::ImagePose;
 
@@ -165,21 +165,66 @@ fn the_gradient_is_the_plane_through_the_cells_own_heights() {
     // image +u: γ = (3e-4, 0) per px.
     let (_, _, parallax) = ramp_fit();
     assert!(parallax.cells.len() >= 3, "cells enough for a plane: {:?}", parallax.cells);
-    assert_eq!(Some(parallax.model.gamma), gamma_from_cells(&parallax.cells), "γ is the cells' plane");
+    assert!(parallax.rounds >= 1, "measured again under its own plane: {} rounds", parallax.rounds);
+    assert_eq!(Some(parallax.model.gamma), plane_through_cells(&parallax.plane_cells), "γ is the cells' plane");
     let [gx, gy] = parallax.model.gamma;
     assert!((gx - 3e-4).abs() < 0.5e-4 && gy.abs() < 0.5e-4, "γ ({gx:.2e}, {gy:.2e}), the ramp's (3.00e-4, 0)");
 }
 
 #[test]
 fn a_plane_needs_three_cells_off_one_line() {
-    let cell =
-        |x: f64, y: f64, points: usize| CellHeight { centre: [x, y], points, height: 0.01 + 2e-4 * x - 1e-4 * y };
+    let cell = |x: f64, y: f64, points: usize| CellHeight {
+        centre: [x, y],
+        points,
+        height: 0.01 + 2e-4 * x - 1e-4 * y,
+        sharpness: 1.0,
+        peak: 1.0,
+        prominence: 1.0,
+    };
     let cells = [cell(-40.0, -20.0, 30), cell(35.0, -25.0, 80), cell(0.0, 30.0, 50), cell(20.0, 10.0, 24)];
     let [gx, gy] = gamma_from_cells(&cells).expect("four cells span a plane");
     assert!((gx - 2e-4).abs() < 1e-12 && (gy + 1e-4).abs() < 1e-12, "({gx:e}, {gy:e})");
     assert_eq!(gamma_from_cells(&cells[..2]), None, "two cells");
     let on_a_line = [cell(-40.0, -20.0, 30), cell(0.0, 0.0, 30), cell(40.0, 20.0, 30)];
     assert_eq!(gamma_from_cells(&on_a_line), None, "the gradient across the line is unknown");
+}
+
+#[test]
+fn the_plane_weighs_cells_by_sharpness_and_takes_faint_cells_only_without_a_clear_plane() {
+    let plane = |x: f64, y: f64| 0.01 + 2e-4 * x - 1e-4 * y;
+    let cell = |x: f64, y: f64, height: f64, sharpness: f64, peak: f64| CellHeight {
+        centre: [x, y],
+        points: 40,
+        height,
+        sharpness,
+        peak,
+        prominence: 0.2,
+    };
+    let clear: Vec<CellHeight> =
+        [(-40.0, -20.0), (35.0, -25.0), (0.0, 30.0)].iter().map(|&(x, y)| cell(x, y, plane(x, y), 1.0, 0.8)).collect();
+    assert!(clear.iter().all(CellHeight::is_clear));
+    let close = |g: Option<[f64; 2]>, want: [f64; 2]| {
+        let g = g.expect("a plane");
+        assert!((g[0] - want[0]).abs() < 1e-12 && (g[1] - want[1]).abs() < 1e-12, "{g:?} against {want:?}");
+    };
+    // A cell whose curve has no curvature tells nothing, however far off it lies.
+    let mut with_flat = clear.clone();
+    with_flat.push(cell(20.0, 10.0, 0.5, 0.0, 0.8));
+    close(gamma_from_cells(&with_flat), [2e-4, -1e-4]);
+    // Faint cells off the clear plane do not move it where the clear cells span one...
+    let faint = |x: f64, y: f64| cell(x, y, plane(x, y) + 1e-3 * x, 0.5, 0.3);
+    let mut mixed = clear.clone();
+    mixed.extend([faint(20.0, 10.0), faint(-20.0, 25.0), faint(40.0, 5.0)]);
+    assert!(!mixed[3].is_clear());
+    close(plane_through_cells(&mixed), [2e-4, -1e-4]);
+    // ...but give it where they do not: two clear cells and three faint ones, all on
+    // one plane.
+    let steep = |x: f64, y: f64| 0.01 + 5e-4 * x;
+    let few = [cell(-40.0, -20.0, steep(-40.0, -20.0), 1.0, 0.8), cell(35.0, -25.0, steep(35.0, -25.0), 1.0, 0.8)];
+    let mut sparse = few.to_vec();
+    sparse.extend([(20.0, 10.0), (-20.0, 25.0), (40.0, 5.0)].iter().map(|&(x, y)| cell(x, y, steep(x, y), 0.5, 0.3)));
+    assert_eq!(gamma_from_cells(&few), None, "two clear cells span no plane");
+    close(plane_through_cells(&sparse), [5e-4, 0.0]);
 }
 
 /// The ramp of the two tests above, 0.005 at its back to 0.035 at its front: its

@@ -82,12 +82,19 @@ pub fn calibrate_parallax(
         hooks.progress.report(TrainEvent::Calibrating { done, total })
     });
     hooks.cancel.check()?;
+    let clear = |cells: &[pr3_align::CellHeight]| cells.iter().filter(|c| c.is_clear()).count();
     let source = if !fit.from_cells {
-        format!("the score's peak: {} template cells fitted, too few for a plane", fit.cells.len())
-    } else {
         format!(
-            "the plane through {} template cells; the score's peak ({:.2e}, {:.2e})",
+            "the score's peak: {} template cells with a height ({} clear), too few for a plane",
             fit.cells.len(),
+            clear(&fit.cells)
+        )
+    } else {
+        let (all, clear) = (fit.plane_cells.len(), clear(&fit.plane_cells));
+        let through = if clear >= 3 { format!("{clear} clear") } else { format!("{all} ({clear} clear)") };
+        format!(
+            "the plane through {through} template cells, measured {} times; the score's peak ({:.2e}, {:.2e})",
+            fit.rounds + 1,
             fit.score_peak[0],
             fit.score_peak[1]
         )

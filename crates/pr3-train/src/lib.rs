@@ -19,4 +19,4 @@ pub use config::{Ablation, Preset, TrainConfig};
 pub use error::TrainError;
 pub use evaluate::{evaluate_split, evaluate_test_split, EvalReport};
 pub use progress::{silent, CancelToken, Hooks, Progress, Stage, TrainEvent};
-pub use trainer::{train, train_resumable, train_with_snapshots, Snapshots, SnapshotReport, TrainReport};
+pub use trainer::{train, train_resumable, train_with_snapshots, SnapshotReport, Snapshots, TrainReport};

@@ -75,6 +75,20 @@ pub fn load(dir: &Path, vs: &mut VarStore, cfg: &TrainConfig) -> Result<Option<E
 }
 
 /// The state to save after `epochs_done` epochs.
-pub fn state(cfg: &TrainConfig, epochs_done: usize, step: usize, epoch_losses: &[f64], data_wait_s: f64, last_loss: f64) -> EpochState {
-    EpochState { config_json: config_json(cfg), epochs_done, step, epoch_losses: epoch_losses.to_vec(), data_wait_s, last_loss }
+pub fn state(
+    cfg: &TrainConfig,
+    epochs_done: usize,
+    step: usize,
+    epoch_losses: &[f64],
+    data_wait_s: f64,
+    last_loss: f64,
+) -> EpochState {
+    EpochState {
+        config_json: config_json(cfg),
+        epochs_done,
+        step,
+        epoch_losses: epoch_losses.to_vec(),
+        data_wait_s,
+        last_loss,
+    }
 }
