@@ -29,7 +29,7 @@ pub use parallax::{fit_parallax, ParallaxFit};
 pub use pyramid::{Features, Plane, Pyramid};
 pub use reference::{
     asymmetric_part_height, cell_heights, fit_reference_offset, gamma_from_cells, plane_through_cells,
-    reference_offset_from_cells, silhouette_for, Anchor, CellHeight, ReferenceFit, SceneHeights,
+    reference_offset_from_cells, silhouette_for, Anchor, CellHeight, CellPlane, ReferenceFit, SceneHeights,
 };
 pub use search::{align, align_judged, Acceptance, AlignConfig, Alignment, AngleSearch, Doubt};
 pub use template::{ParallaxModel, Silhouette, Template, TemplateLevel, TemplatePoint};

@@ -41,14 +41,10 @@ const PLANE_ROUNDS: usize = 4;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ParallaxFit {
     pub model: ParallaxModel,
-    /// The γ at the peak of the interior's mean score, from which the cells'
-    /// heights that give `model.gamma` were measured.
+    /// The γ at the peak of the interior's mean score, under which the cells'
+    /// heights were first measured.
     #[serde(default)]
     pub score_peak: [f64; 2],
-    /// Whether `model.gamma` is the cells' plane (false: too few cells with a
-    /// height to span one, and it is `score_peak`).
-    #[serde(default)]
-    pub from_cells: bool,
     /// Images used (first alignment score ≥ 0.5) of those given.
     pub used: usize,
     pub given: usize,
@@ -70,11 +66,11 @@ pub struct ParallaxFit {
     pub cells: Vec<crate::CellHeight>,
     #[serde(skip)]
     pub cells_tried: usize,
-    /// The cells of the last round (`rounds` of them after the first
-    /// measurement, see [`PLANE_ROUNDS`]), through which `model.gamma` is the
-    /// plane ([`crate::plane_through_cells`]) when `from_cells`.
-    #[serde(skip)]
-    pub plane_cells: Vec<crate::CellHeight>,
+    /// The plane `model.gamma` is, measured `rounds` times more after the first
+    /// measurement ([`PLANE_ROUNDS`]); `None`: too few cells with a height to span
+    /// one, and `model.gamma` is `score_peak`.
+    #[serde(default)]
+    pub plane: Option<crate::CellPlane>,
     #[serde(default)]
     pub rounds: usize,
     /// How the model's offset was found, when it was (see
@@ -117,7 +113,6 @@ pub fn fit_parallax(
         return ParallaxFit {
             model,
             score_peak: [0.0; 2],
-            from_cells: false,
             used: 0,
             given: images.len(),
             score_flat: 0.0,
@@ -125,7 +120,7 @@ pub fn fit_parallax(
             aligned: Vec::new(),
             cells: Vec::new(),
             cells_tried: 0,
-            plane_cells: Vec::new(),
+            plane: None,
             rounds: 0,
             reference: None,
         };
@@ -161,37 +156,36 @@ pub fn fit_parallax(
     // (bench/RESULTS.md, sessions 14-17). The plane through the cells' own
     // heights, each fitted at these poses, is taken instead where there are
     // cells enough to span one.
-    let fitted = flat.clone().with_parallax(ParallaxModel { gamma: score_peak, ..ParallaxModel::default() });
-    let aligned: Vec<(usize, ImagePose)> =
-        starts.iter().map(|&(i, image, pose)| (i, align(&fitted, image, &pose, &local).pose)).collect();
-    let pairs: Vec<(&RgbImage, ImagePose)> = aligned.iter().map(|&(i, pose)| (&images[i], pose)).collect();
-    let (cells, cells_tried) = crate::reference::cell_heights(&fitted, &pairs);
-    let within = |g: &[f64; 2]| g.iter().all(|x| x.abs() <= limit);
+    // The images aligned with `gamma`, and the cells' heights measured at those poses.
+    let measure = |gamma: [f64; 2]| {
+        let t = flat.clone().with_parallax(ParallaxModel { gamma, ..ParallaxModel::default() });
+        let poses: Vec<(usize, ImagePose)> =
+            starts.iter().map(|&(i, image, pose)| (i, align(&t, image, &pose, &local).pose)).collect();
+        let pairs: Vec<(&RgbImage, ImagePose)> = poses.iter().map(|&(i, pose)| (&images[i], pose)).collect();
+        let (cells, tried) = crate::reference::cell_heights(&t, &pairs);
+        (poses, cells, tried)
+    };
+    let (aligned, cells, cells_tried) = measure(score_peak);
+    let within = |p: &crate::CellPlane| p.gamma.iter().all(|x| x.abs() <= limit);
     // The offset is anchored on these cells' heights, measured at the score's
     // peak (aligning again with the plane's γ and measuring the cells anew moved
     // the duck's offset enough to push its radial bias on val from +0.14 to
     // +0.32 %). The plane is measured again in rounds (see PLANE_ROUNDS).
-    let plane = crate::reference::plane_through_cells(&cells).filter(within);
-    let from_cells = plane.is_some();
-    let mut gamma = plane.unwrap_or(score_peak);
-    let mut plane_cells = cells.clone();
+    let mut plane = crate::reference::plane_through_cells(&cells).filter(within);
     let mut rounds = 0;
-    while from_cells && rounds < PLANE_ROUNDS {
-        let t = flat.clone().with_parallax(ParallaxModel { gamma, ..ParallaxModel::default() });
-        let pairs: Vec<(&RgbImage, ImagePose)> =
-            starts.iter().map(|&(_, image, pose)| (image, align(&t, image, &pose, &local).pose)).collect();
-        let (measured, _) = crate::reference::cell_heights(&t, &pairs);
-        let Some(next) = crate::reference::plane_through_cells(&measured).filter(within) else {
-            break;
-        };
-        (gamma, plane_cells, rounds) = (next, measured, rounds + 1);
+    while let Some(last) = plane.filter(|_| rounds < PLANE_ROUNDS) {
+        let (_, measured, _) = measure(last.gamma);
+        match crate::reference::plane_through_cells(&measured).filter(within) {
+            Some(next) => (plane, rounds) = (Some(next), rounds + 1),
+            None => break,
+        }
     }
+    let gamma = plane.map_or(score_peak, |p| p.gamma);
     let model = ParallaxModel { gamma, ..ParallaxModel::default() };
     let score_fitted = mean_score(&interior.with_parallax(model));
     ParallaxFit {
         model,
         score_peak,
-        from_cells,
         used: starts.len(),
         given: images.len(),
         score_flat,
@@ -199,7 +193,7 @@ pub fn fit_parallax(
         aligned,
         cells,
         cells_tried,
-        plane_cells,
+        plane,
         rounds,
         reference: None,
     }

@@ -262,7 +262,7 @@ pub fn cell_heights(template: &Template, images: &[(&RgbImage, ImagePose)]) -> (
         .zip(&curves)
         .filter_map(|(cell, curve)| {
             let curve: Vec<f64> = curve.iter().map(|s| s / n).collect();
-            let (at, sharpness, top, prominence) = peak(&curve)?;
+            let Peak { at, sharpness, top, prominence } = peak(&curve)?;
             let delta = at * STEP;
             let sum = cell.iter().fold([0.0, 0.0], |[x, y], &i| {
                 [x + f64::from(level.points[i].dx) / scale, y + f64::from(level.points[i].dy) / scale]
@@ -310,6 +310,16 @@ pub fn gamma_from_cells(cells: &[CellHeight]) -> Option<[f64; 2]> {
     Some([coef[1], coef[2]])
 }
 
+/// A plane through template cells' heights ([`plane_through_cells`]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CellPlane {
+    /// Its parallax gradient, per native pixel in the template's frame.
+    pub gamma: [f64; 2],
+    /// The cells it was fitted through, and how many of them are clear.
+    pub cells: usize,
+    pub clear: usize,
+}
+
 /// The plane [`gamma_from_cells`] through the clear cells ([`CellHeight::is_clear`])
 /// where they span one, else through every cell with a height: a face with
 /// little structure (a lacquered block's grain: two clear cells of fourteen) has
@@ -317,9 +327,12 @@ pub fn gamma_from_cells(cells: &[CellHeight]) -> Option<[f64; 2]> {
 /// give one (jenga's val angle 1.69 -> 0.91°, against the score's peak). The
 /// clear cells first: where they span a plane the faint ones only add noise (the
 /// mug's val angle 1.20 -> 1.28° with them).
-pub fn plane_through_cells(cells: &[CellHeight]) -> Option<[f64; 2]> {
+pub fn plane_through_cells(cells: &[CellHeight]) -> Option<CellPlane> {
     let clear: Vec<CellHeight> = cells.iter().filter(|c| c.is_clear()).copied().collect();
-    gamma_from_cells(&clear).or_else(|| gamma_from_cells(cells))
+    let plane = |through: &[CellHeight]| {
+        gamma_from_cells(through).map(|gamma| CellPlane { gamma, cells: through.len(), clear: clear.len() })
+    };
+    plane(&clear).or_else(|| plane(cells))
 }
 
 /// The points' indices grouped by a GRID × GRID grid over their bounding box; cells
@@ -379,9 +392,20 @@ fn correlation<'a>(samples: impl Iterator<Item = (&'a TemplatePoint, [f32; 4])>,
     }
 }
 
-/// The vertex of the parabola through the best sample and its neighbours, in steps
-/// from the curve's middle; `None` for a curve without a clear interior peak.
-fn peak(curve: &[f64]) -> Option<(f64, f64, f64, f64)> {
+/// Where a cell's mean correlation curve peaks ([`peak`]).
+struct Peak {
+    /// The vertex, in height steps from the curve's middle.
+    at: f64,
+    /// Minus the curve's second difference at its best sample, ≥ 0.
+    sharpness: f64,
+    /// The best sample, and how far it stands above the worst.
+    top: f64,
+    prominence: f64,
+}
+
+/// The vertex of the parabola through the best sample and its neighbours; `None`
+/// where the best sample is at either end of the curve (no interior peak).
+fn peak(curve: &[f64]) -> Option<Peak> {
     let (best, &top) = curve.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1))?;
     let bottom = curve.iter().copied().fold(f64::MAX, f64::min);
     if best == 0 || best + 1 == curve.len() {
@@ -390,7 +414,12 @@ fn peak(curve: &[f64]) -> Option<(f64, f64, f64, f64)> {
     let (l, r) = (curve[best - 1], curve[best + 1]);
     let curvature = l - 2.0 * top + r;
     let shift = if curvature < 0.0 { (0.5 * (l - r) / curvature).clamp(-0.5, 0.5) } else { 0.0 };
-    Some((best as f64 + shift - f64::from(STEPS), (-curvature).max(0.0), top, top - bottom))
+    Some(Peak {
+        at: best as f64 + shift - f64::from(STEPS),
+        sharpness: (-curvature).max(0.0),
+        top,
+        prominence: top - bottom,
+    })
 }
 
 /// How close (level pixels) a keypoint must come to a point of the asymmetric part

@@ -166,7 +166,7 @@ fn the_gradient_is_the_plane_through_the_cells_own_heights() {
     let (_, _, parallax) = ramp_fit();
     assert!(parallax.cells.len() >= 3, "cells enough for a plane: {:?}", parallax.cells);
     assert!(parallax.rounds >= 1, "measured again under its own plane: {} rounds", parallax.rounds);
-    assert_eq!(Some(parallax.model.gamma), plane_through_cells(&parallax.plane_cells), "γ is the cells' plane");
+    assert_eq!(Some(parallax.model.gamma), parallax.plane.map(|p| p.gamma), "γ is the cells' plane");
     let [gx, gy] = parallax.model.gamma;
     assert!((gx - 3e-4).abs() < 0.5e-4 && gy.abs() < 0.5e-4, "γ ({gx:.2e}, {gy:.2e}), the ramp's (3.00e-4, 0)");
 }
@@ -216,7 +216,8 @@ fn the_plane_weighs_cells_by_sharpness_and_takes_faint_cells_only_without_a_clea
     let mut mixed = clear.clone();
     mixed.extend([faint(20.0, 10.0), faint(-20.0, 25.0), faint(40.0, 5.0)]);
     assert!(!mixed[3].is_clear());
-    close(plane_through_cells(&mixed), [2e-4, -1e-4]);
+    close(plane_through_cells(&mixed).map(|p| p.gamma), [2e-4, -1e-4]);
+    assert_eq!(plane_through_cells(&mixed).map(|p| (p.cells, p.clear)), Some((3, 3)), "through the clear cells");
     // ...but give it where they do not: two clear cells and three faint ones, all on
     // one plane.
     let steep = |x: f64, y: f64| 0.01 + 5e-4 * x;
@@ -224,7 +225,8 @@ fn the_plane_weighs_cells_by_sharpness_and_takes_faint_cells_only_without_a_clea
     let mut sparse = few.to_vec();
     sparse.extend([(20.0, 10.0), (-20.0, 25.0), (40.0, 5.0)].iter().map(|&(x, y)| cell(x, y, steep(x, y), 0.5, 0.3)));
     assert_eq!(gamma_from_cells(&few), None, "two clear cells span no plane");
-    close(plane_through_cells(&sparse), [5e-4, 0.0]);
+    close(plane_through_cells(&sparse).map(|p| p.gamma), [5e-4, 0.0]);
+    assert_eq!(plane_through_cells(&sparse).map(|p| (p.cells, p.clear)), Some((5, 2)), "through every cell");
 }
 
 /// The ramp of the two tests above, 0.005 at its back to 0.035 at its front: its

@@ -82,22 +82,25 @@ pub fn calibrate_parallax(
         hooks.progress.report(TrainEvent::Calibrating { done, total })
     });
     hooks.cancel.check()?;
-    let clear = |cells: &[pr3_align::CellHeight]| cells.iter().filter(|c| c.is_clear()).count();
-    let source = if !fit.from_cells {
-        format!(
+    let source = match &fit.plane {
+        None => format!(
             "the score's peak: {} template cells with a height ({} clear), too few for a plane",
             fit.cells.len(),
-            clear(&fit.cells)
-        )
-    } else {
-        let (all, clear) = (fit.plane_cells.len(), clear(&fit.plane_cells));
-        let through = if clear >= 3 { format!("{clear} clear") } else { format!("{all} ({clear} clear)") };
-        format!(
-            "the plane through {through} template cells, measured {} times; the score's peak ({:.2e}, {:.2e})",
-            fit.rounds + 1,
-            fit.score_peak[0],
-            fit.score_peak[1]
-        )
+            fit.cells.iter().filter(|c| c.is_clear()).count()
+        ),
+        Some(plane) => {
+            let through = if plane.cells == plane.clear {
+                format!("{} clear", plane.clear)
+            } else {
+                format!("{} ({} clear)", plane.cells, plane.clear)
+            };
+            format!(
+                "the plane through {through} template cells, measured {} times; the score's peak ({:.2e}, {:.2e})",
+                fit.rounds + 1,
+                fit.score_peak[0],
+                fit.score_peak[1]
+            )
+        }
     };
     hooks.note(format!(
         "parallax: gamma ({:.2e}, {:.2e}) per px from {}/{} images ({source}), \
