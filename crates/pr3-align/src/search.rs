@@ -302,8 +302,11 @@ impl Alignment {
     }
 }
 
-/// Angles this close to the one found belong to its own peak, not to a rival.
-pub(crate) const MARGIN_TURN_DEG: f64 = 15.0;
+/// Angles this close to the one found belong to its own peak, not to a rival. A
+/// rival angle is one that would be a failure were it the truth (the success
+/// threshold), as a rival position is for the slide: with rivals 15° away or more, a
+/// pose held 10-15° from a better angle was accepted unjudged (bench/RESULTS.md).
+pub(crate) const MARGIN_TURN_DEG: f64 = SUCCESS_THRESHOLD;
 
 /// A pose in the coordinates of one pyramid level.
 #[derive(Clone, Copy, Debug)]
