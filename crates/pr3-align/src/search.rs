@@ -428,12 +428,26 @@ fn best_rival(template: &Template, plane: &Plane, best: &Candidate) -> f32 {
     let parallax = template.parallax_at(k, best.u, best.v);
     let period = 360.0 / f64::from(template.symmetry_order);
     let n = (period / (4.0 * level.angle_step_deg)).ceil() as usize;
-    (0..n)
+    let spacing = period / n as f64;
+    // Only angles a failure's distance away or farther are rivals.
+    let score = |theta: f64| {
+        if angle_error_deg(theta, best.theta, template.symmetry_order) >= MARGIN_TURN_DEG {
+            score_continuous(level, plane, best.u, best.v, theta - template.pose.theta_deg, &parallax)
+        } else {
+            -1.0
+        }
+    };
+    let (theta, at) = (0..n)
         .into_par_iter()
-        .map(|j| best.theta + j as f64 * period / n as f64)
-        .filter(|&theta| angle_error_deg(theta, best.theta, template.symmetry_order) >= MARGIN_TURN_DEG)
-        .map(|theta| score_continuous(level, plane, best.u, best.v, theta - template.pose.theta_deg, &parallax))
-        .reduce(|| -1.0, f32::max)
+        .map(|j| {
+            let theta = best.theta + j as f64 * spacing;
+            (theta, score(theta))
+        })
+        .reduce(|| (best.theta, -1.0), |a, b| if b.1 > a.1 { b } else { a });
+    // The sweep samples a rival's peak up to half its spacing away, and a narrow
+    // peak (a long, thin object's) falls off steeply within that: the best one
+    // refined by parabola, so that its margin is the peak's, not a sample's.
+    ascend([theta], at, [0.5 * spacing], &[0], |p| score(p[0])).1
 }
 
 fn search(template: &Template, pyramid: &Pyramid, prior: &ImagePose, cfg: &AlignConfig) -> Candidate {

@@ -403,6 +403,42 @@ fn a_half_turn_twin_that_explains_the_image_as_well_makes_the_angle_doubtful() {
     assert_eq!(align_judged(&symmetric, &image, &prior, &cfg).twin_margin, None);
 }
 
+/// A thin bar with a red tip at its forward end (no symmetry but the identity).
+fn bar(a: f64, b: f64, _: (f64, f64)) -> Option<[f64; 3]> {
+    match (a.abs() < 64.0 && b.abs() < 9.0, a > 50.0) {
+        (true, true) => Some([220.0, 50.0, 30.0]),
+        (true, false) => Some([230.0, 200.0, 120.0]),
+        _ => None,
+    }
+}
+
+#[test]
+fn another_angle_that_would_be_a_failure_is_a_rival_even_under_fifteen_degrees() {
+    use pr3_align::{align_judged, Doubt};
+    let cfg = AlignConfig::default();
+    let annotated = ImagePose::new(160.0, 120.0, 0.0);
+    let (image, mask) = paint_object(annotated, bar);
+    let template = Template::new(&image, &mask, annotated, 1, &cfg).unwrap();
+    let truth = ImagePose::new(165.0, 118.0, 30.0);
+    let prior = ImagePose::new(170.0, 114.0, 0.0);
+    let (alone, _) = paint_object(truth, bar);
+    let clear = align_judged(&template, &alone, &prior, &cfg);
+    assert!(angle_error_deg(clear.pose.theta_deg, truth.theta_deg, 1) < 1.0, "{clear:?}");
+    assert_eq!(clear.doubt(&cfg.accept), None, "{clear:?}");
+    // A second bar about the same point, 14° on: either explains the image as well,
+    // and the one not found would be a failure (10° or more off) were it the truth.
+    let (s, c) = (truth.theta_deg + 14.0).to_radians().sin_cos();
+    let (crossed, _) = paint_object(truth, |a, b, (du, dv)| {
+        let (first, second) = (bar(a, b, (du, dv)), bar(c * du - s * dv, s * du + c * dv, (du, dv)));
+        // Each bar's tip over the other's body, so that neither is the one on top.
+        let tip = |rgb: &Option<[f64; 3]>| rgb.is_some_and(|p| p[1] < 100.0);
+        if tip(&second) { second } else { first.or(second) }
+    });
+    let found = align_judged(&template, &crossed, &prior, &cfg);
+    assert!(found.angle_margin.is_some_and(|m| m < cfg.accept.min_angle_margin), "{found:?}");
+    assert_eq!(found.doubt(&cfg.accept), Some(Doubt::AmbiguousAngle), "{found:?}");
+}
+
 /// A larger mug than [`mug`], closer to a real one: a disc of radius 60 whose colour
 /// depends on the distance from its centre, a thin handle (24 × 12 px) in the colour
 /// of its rim, and a light from `light_deg` (screen angle, counter-clockwise) whose
