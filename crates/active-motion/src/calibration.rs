@@ -97,7 +97,8 @@ pub fn fit(samples: &[Sample], limits: &FitLimits) -> Result<Fit, FitError> {
         sxx += dx * dx.transpose();
         sux += du * dx.transpose();
     }
-    let k = sux * sxx.try_inverse().ok_or(FitError::Degenerate { condition: f64::INFINITY, max: limits.max_condition })?;
+    let k =
+        sux * sxx.try_inverse().ok_or(FitError::Degenerate { condition: f64::INFINITY, max: limits.max_condition })?;
     let camera = AffineCamera::new(k, mean_uv - k * mean_xy)?;
     judge(camera, samples, condition, limits)
 }

@@ -141,7 +141,10 @@ fn a_fit_recovers_the_camera_and_refuses_bad_data() {
         })
         .collect();
     assert!(matches!(calibration::fit(&line, &FitLimits::default()), Err(FitError::Degenerate { .. })));
-    assert!(matches!(calibration::fit(&samples[..3], &FitLimits::default()), Err(FitError::TooFew { got: 3, need: 4 })));
+    assert!(matches!(
+        calibration::fit(&samples[..3], &FitLimits::default()),
+        Err(FitError::TooFew { got: 3, need: 4 })
+    ));
 }
 
 #[test]
@@ -155,7 +158,14 @@ fn arm_moves_around_p0_calibrate_the_camera_and_find_the_object() {
         let back = PlanarMotion { angle: 0.0, translation: Vector2::new(dx, -0.45 + dy) };
         back.after(&turn.after(&to_origin))
     };
-    let plan = [(0.0, 0.0, 0.0), (0.0, 0.02, 0.0), (0.0, 0.0, 0.02), (0.0, -0.02, -0.01), (0.15, 0.0, 0.0), (-0.15, 0.01, 0.0)];
+    let plan = [
+        (0.0, 0.0, 0.0),
+        (0.0, 0.02, 0.0),
+        (0.0, 0.0, 0.02),
+        (0.0, -0.02, -0.01),
+        (0.15, 0.0, 0.0),
+        (-0.15, 0.01, 0.0),
+    ];
     let moves: Vec<ArmMove> = plan
         .iter()
         .map(|&(a, dx, dy)| {

@@ -432,7 +432,11 @@ fn another_angle_that_would_be_a_failure_is_a_rival_even_under_fifteen_degrees()
         let (first, second) = (bar(a, b, (du, dv)), bar(c * du - s * dv, s * du + c * dv, (du, dv)));
         // Each bar's tip over the other's body, so that neither is the one on top.
         let tip = |rgb: &Option<[f64; 3]>| rgb.is_some_and(|p| p[1] < 100.0);
-        if tip(&second) { second } else { first.or(second) }
+        if tip(&second) {
+            second
+        } else {
+            first.or(second)
+        }
     });
     let found = align_judged(&template, &crossed, &prior, &cfg);
     assert!(found.angle_margin.is_some_and(|m| m < cfg.accept.min_angle_margin), "{found:?}");

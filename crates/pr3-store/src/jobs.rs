@@ -111,8 +111,13 @@ pub trait JobStore: Send + Sync {
     /// Moves job `id` from one of `from` to `to`, writing `update`; a final `to`
     /// stamps the finish time. Refused with [`StoreError::FailedPrecondition`] when
     /// the job is in another state (someone else moved it first).
-    async fn transition(&self, id: &str, from: &[JobState], to: JobState, update: JobUpdate)
-        -> Result<JobRecord, StoreError>;
+    async fn transition(
+        &self,
+        id: &str,
+        from: &[JobState],
+        to: JobState,
+        update: JobUpdate,
+    ) -> Result<JobRecord, StoreError>;
     /// Saves a running job's progress (a no-op for a job no longer RUNNING).
     async fn save_progress(&self, id: &str, progress_json: &str) -> Result<(), StoreError>;
     /// Marks every RUNNING job INTERRUPTED with `reason`: what a starting service

@@ -194,13 +194,14 @@ impl JobStore for Database {
     }
 
     async fn interrupt_running(&self, reason: &str) -> Result<Vec<String>, StoreError> {
-        let rows = sqlx::query(&self.sql("UPDATE training_jobs SET state = $1, error = $2 WHERE state = $3 RETURNING id"))
-            .bind(JobState::Interrupted.as_str())
-            .bind(reason)
-            .bind(JobState::Running.as_str())
-            .fetch_all(self.pool())
-            .await
-            .map_err(|e| StoreError::from_sqlx("marking running jobs interrupted", e))?;
+        let rows =
+            sqlx::query(&self.sql("UPDATE training_jobs SET state = $1, error = $2 WHERE state = $3 RETURNING id"))
+                .bind(JobState::Interrupted.as_str())
+                .bind(reason)
+                .bind(JobState::Running.as_str())
+                .fetch_all(self.pool())
+                .await
+                .map_err(|e| StoreError::from_sqlx("marking running jobs interrupted", e))?;
         rows.iter()
             .map(|row| row.try_get::<String, _>("id").map_err(|e| StoreError::from_sqlx("reading a job id", e)))
             .collect()

@@ -178,7 +178,11 @@ mod tests {
         let small = DynamicImage::new_rgb8(10, 10);
         let error = derive_mask(&small, &background).unwrap_err();
         assert!(error.to_string().contains("same camera"), "{error}");
-        let white = DynamicImage::ImageRgb8(RgbImage::from_pixel(background.width(), background.height(), image::Rgb([255; 3])));
+        let white = DynamicImage::ImageRgb8(RgbImage::from_pixel(
+            background.width(),
+            background.height(),
+            image::Rgb([255; 3]),
+        ));
         let error = derive_mask(&white, &background).map(|_| ()).unwrap_err();
         assert!(matches!(error, MaskError::TooLarge { .. }), "{error}");
     }

@@ -72,6 +72,10 @@ pub fn grpcurl(args: &[&str], stdin: Option<&str>) -> (bool, String, String) {
 /// The `pr3` binary beside a test's own binaries (`cargo test --workspace` builds it).
 pub fn pr3_binary(beside: &Path) -> std::path::PathBuf {
     let pr3 = beside.with_file_name("pr3");
-    assert!(pr3.is_file(), "{} is missing: `cargo test --workspace` builds it (or `cargo build -p pr3-cli`)", pr3.display());
+    assert!(
+        pr3.is_file(),
+        "{} is missing: `cargo test --workspace` builds it (or `cargo build -p pr3-cli`)",
+        pr3.display()
+    );
     pr3
 }

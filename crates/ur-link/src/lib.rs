@@ -14,7 +14,5 @@ mod slider;
 pub use motion::{MotionClient, MotionConfig, MotionError, PoseCheck, StopHandle, Tolerance};
 pub use program::{control_program, upload_control_program, UploadError, CONTROL_PROGRAM};
 pub use receiver::{spawn_receiver, LinkState};
+pub use session::{stale_after_for, RtdeConfig, RtdeError, RtdeSession, SessionReader, SessionWriter, StateSample};
 pub use slider::{set_speed_slider, SliderError};
-pub use session::{
-    stale_after_for, RtdeConfig, RtdeError, RtdeSession, SessionReader, SessionWriter, StateSample,
-};

@@ -46,7 +46,8 @@ async fn a_stopped_program_and_an_unpowered_arm_are_errors() {
     sim.state.lock().unwrap().robot_mode = RobotMode::PowerOff;
     // The first client still owns the inputs: a second one is told so (after its
     // retry time).
-    let config = MotionConfig { in_use_retry: Duration::from_millis(100), ..MotionConfig::new(&sim.rtde_addr().to_string()) };
+    let config =
+        MotionConfig { in_use_retry: Duration::from_millis(100), ..MotionConfig::new(&sim.rtde_addr().to_string()) };
     let refused = MotionClient::connect_with(config.clone()).await.err().unwrap();
     assert!(matches!(&refused, MotionError::Rtde(RtdeError::InUse { fields, .. }) if fields.len() == 11), "{refused}");
     // A controller holds a closed connection's inputs a moment: connect retries.

@@ -43,7 +43,11 @@ async fn after_a_protective_stop_unlock_and_play_do_not_finish_the_abandoned_mov
     tokio::time::sleep(Duration::from_millis(500)).await;
     let s = sim.state.lock().unwrap();
     assert!(s.motion.is_none(), "the abandoned move runs on");
-    assert!(TcpPose(s.actual_tcp_pose).error_to(&held).0 < 1e-6, "the arm moved {} m after play", TcpPose(s.actual_tcp_pose).error_to(&held).0);
+    assert!(
+        TcpPose(s.actual_tcp_pose).error_to(&held).0 < 1e-6,
+        "the arm moved {} m after play",
+        TcpPose(s.actual_tcp_pose).error_to(&held).0
+    );
     assert_eq!(s.runtime_state, RuntimeState::Playing);
     assert_eq!(s.outputs.get(reg::OUT_STATE), Some(&Value::Int32(reg::STATE_ABORTED)));
 }

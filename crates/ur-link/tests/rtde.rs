@@ -55,7 +55,10 @@ async fn refused_recipes_name_their_fields() {
     let mut first = RtdeSession::connect(&writer).await.unwrap();
     first.send_inputs(0, &[Value::Int32(3), Value::Double(0.25)]).await.unwrap();
     let err = RtdeSession::connect(&writer).await.err().unwrap();
-    assert!(matches!(&err, RtdeError::InUse { fields, .. } if fields == &["input_int_register_24", "input_double_register_24"]), "{err}");
+    assert!(
+        matches!(&err, RtdeError::InUse { fields, .. } if fields == &["input_int_register_24", "input_double_register_24"]),
+        "{err}"
+    );
     // A register a fieldbus adapter holds, likewise.
     state.lock().unwrap().fieldbus.insert("input_int_register_25".into());
     let mut plc = RtdeConfig::orchestrator(&address, 125.0);
@@ -201,7 +204,9 @@ async fn text_messages_during_the_handshake_are_skipped() {
                 send.push(note);
                 send.push(match package {
                     Package::RequestProtocolVersion { .. } => Package::ProtocolVersionReply { accepted: true },
-                    Package::GetControllerVersion => Package::ControllerVersion { major: 5, minor: 15, bugfix: 0, build: 1 },
+                    Package::GetControllerVersion => {
+                        Package::ControllerVersion { major: 5, minor: 15, bugfix: 0, build: 1 }
+                    }
                     Package::SetupOutputs { names, .. } => Package::SetupOutputsReply {
                         recipe_id: 1,
                         answers: names.iter().map(|_| SetupAnswer::Type(ur_rtde::FieldType::Double)).collect(),

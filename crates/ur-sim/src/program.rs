@@ -204,9 +204,9 @@ impl Controller for Host<'_> {
             }
             (MoveKind::Linear, Target::Joints(q)) => TcpPose::from_isometry(&(UR5E.forward(&q) * tcp)).0,
             (MoveKind::Joint, Target::Joints(q)) => q,
-            (MoveKind::Joint, Target::Pose(p)) => {
-                self.inverse_kin(p, self.0.target_q).ok_or_else(|| format!("no inverse kinematics solution for p{p:?}"))?
-            }
+            (MoveKind::Joint, Target::Pose(p)) => self
+                .inverse_kin(p, self.0.target_q)
+                .ok_or_else(|| format!("no inverse kinematics solution for p{p:?}"))?,
         };
         let s = &mut *self.0;
         let id = s.next_motion;

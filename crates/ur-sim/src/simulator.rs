@@ -95,7 +95,9 @@ impl Simulator {
             Ok::<_, std::io::Error>((rtde, dashboard, script, grpc))
         };
         match servers.await {
-            Ok((rtde, dashboard, script, grpc)) => Ok(Self { state, started, rtde, dashboard, script, scene, grpc, clock }),
+            Ok((rtde, dashboard, script, grpc)) => {
+                Ok(Self { state, started, rtde, dashboard, script, scene, grpc, clock })
+            }
             Err(e) => {
                 clock.abort();
                 Err(e)

@@ -59,11 +59,13 @@ impl Simulator {
     fn truth(&self) -> GroundTruth {
         let s = self.state.lock().expect("state lock");
         let flange = TcpPose::from_isometry(&(TcpPose(s.actual_tcp_pose).to_isometry() * s.tcp().inverse()));
-        let mut truth = GroundTruth { tcp_pose: Some(pose(s.actual_tcp_pose)), status: Some(status(&s)), ..Default::default() };
+        let mut truth =
+            GroundTruth { tcp_pose: Some(pose(s.actual_tcp_pose)), status: Some(status(&s)), ..Default::default() };
         drop(s);
         if let Some(scene) = &self.scene {
             let t = scene.lock().expect("scene lock").ground_truth(&flange);
-            truth.object = Some(ObjectPlacement { x_m: t.object.x, y_m: t.object.y, yaw_deg: t.object.alpha.to_degrees() });
+            truth.object =
+                Some(ObjectPlacement { x_m: t.object.x, y_m: t.object.y, yaw_deg: t.object.alpha.to_degrees() });
             truth.image_pose = t.image.map(|p| ImagePose { u: p.u, v: p.v, theta_deg: p.theta_deg });
             truth.in_view = t.in_view;
         }
@@ -80,7 +82,8 @@ impl SimulatorService for Simulator {
                 return Err(Status::invalid_argument(format!("{name} {value}: not a finite number")));
             }
         }
-        self.scene()?.lock().expect("scene lock").object = ObjectPose { x: r.x_m, y: r.y_m, alpha: r.yaw_deg.to_radians() };
+        self.scene()?.lock().expect("scene lock").object =
+            ObjectPose { x: r.x_m, y: r.y_m, alpha: r.yaw_deg.to_radians() };
         Ok(Response::new(self.truth()))
     }
 

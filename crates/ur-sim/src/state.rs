@@ -161,8 +161,7 @@ impl ControllerState {
     /// The motion planner puts the joints' target at `q`; the arm follows it.
     pub fn set_target(&mut self, q: [f64; 6]) {
         self.target_q = q;
-        self.target_tcp_pose =
-            ur_kinematics::TcpPose::from_isometry(&(ur_kinematics::UR5E.forward(&q) * self.tcp())).0;
+        self.target_tcp_pose = ur_kinematics::TcpPose::from_isometry(&(ur_kinematics::UR5E.forward(&q) * self.tcp())).0;
         if self.tracking_s <= 0.0 {
             self.actual_q = q;
             self.actual_tcp_pose = self.target_tcp_pose;
@@ -277,7 +276,8 @@ impl ControllerState {
     /// The current value of output field `name` of type `t`.
     pub fn output(&self, name: &str, t: FieldType) -> Value {
         // Guide: bit 0 power on, 1 program running, 2 teach (freedrive) button.
-        let powered = matches!(self.robot_mode, RobotMode::PowerOn | RobotMode::Idle | RobotMode::Backdrive | RobotMode::Running);
+        let powered =
+            matches!(self.robot_mode, RobotMode::PowerOn | RobotMode::Idle | RobotMode::Backdrive | RobotMode::Running);
         let status_bits = u32::from(powered)
             | (u32::from(self.runtime_state == RuntimeState::Playing) << 1)
             | (u32::from(self.freedrive) << 2);

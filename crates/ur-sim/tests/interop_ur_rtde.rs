@@ -213,7 +213,10 @@ c.disconnect()
     assert!(out.lines().any(|l| l.trim() == "moveL 0"), "moveL did not return false:\n{out}");
     // A controller pauses the program on a protective stop (runtime state 4,
     // PAUSED), and the arm stands.
-    assert!(out.lines().any(|l| l.trim() == "runtime 4 True"), "not PAUSED through ur-rtde's receive interface:\n{out}");
+    assert!(
+        out.lines().any(|l| l.trim() == "runtime 4 True"),
+        "not PAUSED through ur-rtde's receive interface:\n{out}"
+    );
     let still = out.lines().find_map(|l| l.strip_prefix("still ")).unwrap_or_else(|| panic!("{out}"));
     assert_eq!(still.trim().parse::<f64>().unwrap(), 0.0, "{out}");
     let z = sim.state.lock().unwrap().actual_tcp_pose[2];

@@ -26,7 +26,9 @@ fn start(host: &str, grpc_port: u16, scene: bool) -> UrSim {
     let child = Command::new(env!("CARGO_BIN_EXE_ur-sim")).args(&args).stderr(Stdio::null()).spawn().unwrap();
     let sim = UrSim(child);
     let deadline = Instant::now() + Duration::from_secs(20);
-    while std::net::TcpStream::connect((host, grpc_port)).is_err() || std::net::TcpStream::connect((host, 30004)).is_err() {
+    while std::net::TcpStream::connect((host, grpc_port)).is_err()
+        || std::net::TcpStream::connect((host, 30004)).is_err()
+    {
         assert!(Instant::now() < deadline, "ur-sim did not start");
         std::thread::sleep(Duration::from_millis(50));
     }

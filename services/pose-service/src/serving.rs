@@ -212,4 +212,3 @@ impl Models {
 fn reference_of(version: &ModelVersion) -> ModelRef {
     ModelRef { name: version.name.clone(), version: version.version, id: format!("sha256:{}", version.artifact_sha256) }
 }
-

@@ -12,7 +12,12 @@ use std::process::Command;
 
 fn start(model: &Path) -> ServiceProcess {
     let binary = Path::new(env!("CARGO_BIN_EXE_pose-service"));
-    ServiceProcess::start(binary, "pose-service", &["--model", &format!("toy={}", model.display())], &model.with_file_name("state"))
+    ServiceProcess::start(
+        binary,
+        "pose-service",
+        &["--model", &format!("toy={}", model.display())],
+        &model.with_file_name("state"),
+    )
 }
 
 fn pr3_binary() -> PathBuf {

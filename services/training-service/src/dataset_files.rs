@@ -80,7 +80,11 @@ impl DatasetFiles {
     }
 
     /// A revision (`None`: the latest) and its folder.
-    pub async fn revision(&self, dataset: &str, revision: Option<u32>) -> Result<(DatasetRevision, PathBuf), TrainingError> {
+    pub async fn revision(
+        &self,
+        dataset: &str,
+        revision: Option<u32>,
+    ) -> Result<(DatasetRevision, PathBuf), TrainingError> {
         let record = self.db.revision(dataset, revision).await?;
         let folder = self.artifacts.dataset_folder(dataset, record.revision)?;
         Ok((record, folder))
@@ -154,10 +158,8 @@ fn summarize(folder: &Path) -> Result<DatasetContents, TrainingError> {
     let exists = |file: &str| folder.join(file).is_file();
     let has_annotation = exists(IMAGE) && exists(MASK) && exists(LABEL);
     let (width, height) = if exists(IMAGE) {
-        image::image_dimensions(folder.join(IMAGE)).map_err(|e| TrainingError::Io {
-            context: format!("reading {IMAGE}"),
-            source: std::io::Error::other(e),
-        })?
+        image::image_dimensions(folder.join(IMAGE))
+            .map_err(|e| TrainingError::Io { context: format!("reading {IMAGE}"), source: std::io::Error::other(e) })?
     } else {
         (0, 0)
     };

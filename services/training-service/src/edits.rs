@@ -34,7 +34,8 @@ impl Upload {
             Err(_) => return Err(TrainingError::invalid(field, "is not a PNG or JPEG image")),
         };
         let reader = image::ImageReader::with_format(std::io::Cursor::new(&bytes), format);
-        let (w, h) = reader.into_dimensions().map_err(|e| TrainingError::invalid(field, format!("unreadable ({e})")))?;
+        let (w, h) =
+            reader.into_dimensions().map_err(|e| TrainingError::invalid(field, format!("unreadable ({e})")))?;
         if w == 0 || h == 0 || w > MAX_SIDE || h > MAX_SIDE {
             return Err(TrainingError::invalid(field, format!("is {w}x{h}: each side must be 1 to {MAX_SIDE} pixels")));
         }
@@ -69,7 +70,10 @@ fn same_size(field: &'static str, upload: &Upload, expected: (u32, u32), what: &
         let (w, h) = upload.size();
         return Err(TrainingError::invalid(
             field,
-            format!("is {w}x{h} but {what} is {}x{}: every image must come from the same camera", expected.0, expected.1),
+            format!(
+                "is {w}x{h} but {what} is {}x{}: every image must come from the same camera",
+                expected.0, expected.1
+            ),
         ));
     }
     Ok(())
@@ -124,12 +128,10 @@ pub fn set_annotation(annotation: Annotation) -> Edit {
                         })?;
                         &stored
                     }
-                    None => {
-                        return Err(TrainingError::invalid(
-                            "mask",
-                            "no mask given and the data set has no background to derive one from: send mask or background",
-                        ))
-                    }
+                    None => return Err(TrainingError::invalid(
+                        "mask",
+                        "no mask given and the data set has no background to derive one from: send mask or background",
+                    )),
                 };
                 let (bw, bh) = (background.width(), background.height());
                 if (bw, bh) != (w, h) {
@@ -155,7 +157,10 @@ pub fn set_annotation(annotation: Annotation) -> Edit {
         check_sizes(folder)?;
         let how = if mask.is_some() { "its mask" } else { "a mask derived from the background" };
         let with_background = if background.is_some() { " and the background" } else { "" };
-        Ok(format!("annotation at ({:.1}, {:.1}, {:.1} deg) with {how}{with_background}", label.u, label.v, label.theta_deg))
+        Ok(format!(
+            "annotation at ({:.1}, {:.1}, {:.1} deg) with {how}{with_background}",
+            label.u, label.v, label.theta_deg
+        ))
     })
 }
 
@@ -179,7 +184,9 @@ pub fn set_facts(facts: serde_json::Value) -> Edit {
         replace_file(&folder.join(FACTS), text.as_bytes())?;
         let meta = pr3_synth::dataset::read_meta(&folder.join(FACTS)).map_err(|e| {
             let reason = match e {
-                pr3_synth::DatasetError::Invalid { what, .. } | pr3_synth::DatasetError::Unreadable { what, .. } => what,
+                pr3_synth::DatasetError::Invalid { what, .. } | pr3_synth::DatasetError::Unreadable { what, .. } => {
+                    what
+                }
             };
             TrainingError::invalid("facts", reason)
         })?;
@@ -238,7 +245,8 @@ pub fn add_unlabeled(images: Vec<Unlabeled>) -> Edit {
                     item.file_name
                 )));
             }
-            std::fs::write(&path, &item.image.bytes).map_err(TrainingError::io(format!("writing {}", path.display())))?;
+            std::fs::write(&path, &item.image.bytes)
+                .map_err(TrainingError::io(format!("writing {}", path.display())))?;
         }
         Ok(format!("{} unlabeled images", images.len()))
     })
@@ -251,7 +259,10 @@ fn check_sizes(folder: &Path) -> Result<(), TrainingError> {
         if a != b {
             return Err(TrainingError::invalid(
                 "image.data",
-                format!("is {}x{} but the data set's background is {}x{}: send the background of this camera", a.0, a.1, b.0, b.1),
+                format!(
+                    "is {}x{} but the data set's background is {}x{}: send the background of this camera",
+                    a.0, a.1, b.0, b.1
+                ),
             ));
         }
     }

@@ -48,27 +48,40 @@ type JobStream = Pin<Box<dyn Stream<Item = Result<pb::Job, Status>> + Send>>;
 
 #[tonic::async_trait]
 impl TrainingService for TrainingApi {
-    async fn create_dataset(&self, request: Request<pb::CreateDatasetRequest>) -> Result<Response<pb::DatasetRevision>, Status> {
+    async fn create_dataset(
+        &self,
+        request: Request<pb::CreateDatasetRequest>,
+    ) -> Result<Response<pb::DatasetRevision>, Status> {
         let revision = self.datasets.create(&request.into_inner().name).await?;
         Ok(Response::new(convert::revision(&revision)))
     }
 
-    async fn get_dataset(&self, request: Request<pb::GetDatasetRequest>) -> Result<Response<pb::DatasetRevision>, Status> {
+    async fn get_dataset(
+        &self,
+        request: Request<pb::GetDatasetRequest>,
+    ) -> Result<Response<pb::DatasetRevision>, Status> {
         let request = request.into_inner();
         let revision = (request.revision > 0).then_some(request.revision);
         let (record, _) = self.datasets.revision(required("dataset", &request.dataset)?, revision).await?;
         Ok(Response::new(convert::revision(&record)))
     }
 
-    async fn list_datasets(&self, _: Request<pb::ListDatasetsRequest>) -> Result<Response<pb::ListDatasetsResponse>, Status> {
+    async fn list_datasets(
+        &self,
+        _: Request<pb::ListDatasetsRequest>,
+    ) -> Result<Response<pb::ListDatasetsResponse>, Status> {
         let all = self.db.list_datasets().await.map_err(TrainingError::from)?;
         Ok(Response::new(pb::ListDatasetsResponse { datasets: all.iter().map(convert::revision).collect() }))
     }
 
-    async fn set_annotation(&self, request: Request<pb::SetAnnotationRequest>) -> Result<Response<pb::DatasetRevision>, Status> {
+    async fn set_annotation(
+        &self,
+        request: Request<pb::SetAnnotationRequest>,
+    ) -> Result<Response<pb::DatasetRevision>, Status> {
         let request = request.into_inner();
         let dataset = required("dataset", &request.dataset)?.to_owned();
-        let label = request.label.ok_or_else(|| TrainingError::invalid("label", "is missing: the object's u, v, theta_deg"))?;
+        let label =
+            request.label.ok_or_else(|| TrainingError::invalid("label", "is missing: the object's u, v, theta_deg"))?;
         let annotation = Annotation {
             image: upload("image", request.image)?,
             label: ImagePose::new(label.u, label.v, label.theta_deg),
@@ -80,7 +93,10 @@ impl TrainingService for TrainingApi {
         Ok(Response::new(convert::revision(&revision)))
     }
 
-    async fn set_background(&self, request: Request<pb::SetBackgroundRequest>) -> Result<Response<pb::DatasetRevision>, Status> {
+    async fn set_background(
+        &self,
+        request: Request<pb::SetBackgroundRequest>,
+    ) -> Result<Response<pb::DatasetRevision>, Status> {
         let request = request.into_inner();
         let dataset = required("dataset", &request.dataset)?.to_owned();
         let background = upload("image", request.image)?;
@@ -91,7 +107,8 @@ impl TrainingService for TrainingApi {
     async fn set_facts(&self, request: Request<pb::SetFactsRequest>) -> Result<Response<pb::DatasetRevision>, Status> {
         let request = request.into_inner();
         let dataset = required("dataset", &request.dataset)?.to_owned();
-        let facts = request.facts.ok_or_else(|| TrainingError::invalid("facts", "is missing: dataset.json's content"))?;
+        let facts =
+            request.facts.ok_or_else(|| TrainingError::invalid("facts", "is missing: dataset.json's content"))?;
         let revision = self.datasets.change(&dataset, edits::set_facts(convert::struct_to_json(facts))).await?;
         Ok(Response::new(convert::revision(&revision)))
     }
@@ -108,7 +125,11 @@ impl TrainingService for TrainingApi {
             if dataset.is_empty() {
                 dataset = required("dataset", &message.dataset)?.to_owned();
             } else if !message.dataset.is_empty() && message.dataset != dataset {
-                let reason = format!("{:?} in message {}, but the stream began with {dataset:?}", message.dataset, images.len() + 1);
+                let reason = format!(
+                    "{:?} in message {}, but the stream began with {dataset:?}",
+                    message.dataset,
+                    images.len() + 1
+                );
                 return Err(TrainingError::invalid("dataset", reason).into());
             }
             let n = images.len() + 1;
@@ -132,7 +153,12 @@ impl TrainingService for TrainingApi {
         let request = request.into_inner();
         let dataset = required("dataset", &request.dataset)?.to_owned();
         let model_name = if request.model_name.is_empty() { dataset.clone() } else { request.model_name };
-        let job = JobRequest { dataset, revision: request.revision, model_name, options: convert::options_from(request.options) };
+        let job = JobRequest {
+            dataset,
+            revision: request.revision,
+            model_name,
+            options: convert::options_from(request.options),
+        };
         let key = (!request.idempotency_key.is_empty()).then_some(request.idempotency_key);
         let record = self.jobs.submit(job, key).await?;
         Ok(Response::new(convert::job(&record)))

@@ -259,10 +259,9 @@ impl Jobs {
         let id = job.id.clone();
         let (record, cancel) = {
             let mut live = self.live.lock().expect("live jobs");
-            let entry = live.entry(id.clone()).or_insert_with(|| Live {
-                record: watch::channel(job.clone()).0,
-                cancel: CancelToken::new(),
-            });
+            let entry = live
+                .entry(id.clone())
+                .or_insert_with(|| Live { record: watch::channel(job.clone()).0, cancel: CancelToken::new() });
             entry.record.send_replace(job.clone());
             // A stop asked before the claim still applies.
             if *self.stopping.borrow() {
@@ -342,7 +341,8 @@ impl Jobs {
                 let dataset = pr3_synth::Dataset::load(&folder)
                     .map_err(|e| TrainingError::invalid("dataset", format!("the revision does not load: {e}")))?;
                 let hooks = Hooks { progress: &*sink, cancel: &cancel };
-                pr3_train::train_resumable(&dataset, &cfg, device, &model_dir, hooks, &checkpoints).map_err(|e| match e {
+                pr3_train::train_resumable(&dataset, &cfg, device, &model_dir, hooks, &checkpoints).map_err(|e| match e
+                {
                     TrainError::Cancelled => TrainingError::Cancelled,
                     other => TrainingError::Training(other.to_string()),
                 })
@@ -375,8 +375,10 @@ impl Jobs {
         })
         .await?;
         let lineage = Lineage { dataset_revision: format!("{}@{}", job.dataset, job.revision), ..lineage };
-        let registered =
-            self.db.register(NewModelVersion { name: job.model_name.clone(), artifact_sha256: sha256, lineage }).await?;
+        let registered = self
+            .db
+            .register(NewModelVersion { name: job.model_name.clone(), artifact_sha256: sha256, lineage })
+            .await?;
         let v = &report.validation;
         let validation = Validation { ape_px: v.ape, aae_deg: v.aae, sr_percent: v.sr };
         // Every epoch's loss, those before a resume included.

@@ -72,10 +72,14 @@ async fn a_mask_is_derived_from_the_background_and_each_change_is_a_revision() {
     }
     assert!(both as f64 / either as f64 > 0.98, "derived mask IoU {both}/{either} with the drawn one");
     // Stored byte for byte, so that `pr3 train` on these files trains the same.
-    assert_eq!(std::fs::read(stored.join("background.png")).unwrap(), std::fs::read(data.join("background.png")).unwrap());
+    assert_eq!(
+        std::fs::read(stored.join("background.png")).unwrap(),
+        std::fs::read(data.join("background.png")).unwrap()
+    );
     // Revision 2 is untouched by revision 3.
     assert!(!state.path().join("artifacts/datasets/duck/2/annotated").exists());
-    let first = client.get_dataset(pb::GetDatasetRequest { dataset: "duck".into(), revision: 1 }).await.unwrap().into_inner();
+    let first =
+        client.get_dataset(pb::GetDatasetRequest { dataset: "duck".into(), revision: 1 }).await.unwrap().into_inner();
     assert!(!first.has_background);
     let listed = client.list_datasets(pb::ListDatasetsRequest {}).await.unwrap().into_inner().datasets;
     assert_eq!(listed.iter().map(|d| (d.dataset.as_str(), d.revision)).collect::<Vec<_>>(), [("duck", 3)]);
@@ -88,13 +92,19 @@ async fn bad_input_names_the_field_and_writes_no_revision() {
     let state = tempfile::tempdir().unwrap();
     let server = spawn(training_service::Config::new(state.path())).await;
     let mut client = server.client().await;
-    let unknown = client.set_background(pb::SetBackgroundRequest { dataset: "nope".into(), image: image(&data.join("background.png")) });
+    let unknown = client.set_background(pb::SetBackgroundRequest {
+        dataset: "nope".into(),
+        image: image(&data.join("background.png")),
+    });
     assert_eq!(unknown.await.unwrap_err().code(), Code::NotFound);
     let bad_name = client.create_dataset(pb::CreateDatasetRequest { name: "toy@2".into() }).await.unwrap_err();
     assert_eq!(field_of(&bad_name), "name");
     client.create_dataset(pb::CreateDatasetRequest { name: "toy".into() }).await.unwrap();
 
-    let garbage = pb::SetBackgroundRequest { dataset: "toy".into(), image: Some(pb::Image { data: b"not an image".to_vec(), ..Default::default() }) };
+    let garbage = pb::SetBackgroundRequest {
+        dataset: "toy".into(),
+        image: Some(pb::Image { data: b"not an image".to_vec(), ..Default::default() }),
+    };
     let refused = client.set_background(garbage).await.unwrap_err();
     assert_eq!((refused.code(), field_of(&refused)), (Code::InvalidArgument, "image.data".into()));
     let mut outside = annotation(&data, true);
@@ -110,26 +120,47 @@ async fn bad_input_names_the_field_and_writes_no_revision() {
     client.set_annotation(annotation(&data, true)).await.unwrap();
     let small = {
         let mut png = Vec::new();
-        image::DynamicImage::new_rgb8(64, 48).write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png).unwrap();
+        image::DynamicImage::new_rgb8(64, 48)
+            .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+            .unwrap();
         png
     };
     let refused = client
-        .set_background(pb::SetBackgroundRequest { dataset: "toy".into(), image: Some(pb::Image { data: small.clone(), ..Default::default() }) })
+        .set_background(pb::SetBackgroundRequest {
+            dataset: "toy".into(),
+            image: Some(pb::Image { data: small.clone(), ..Default::default() }),
+        })
         .await
         .unwrap_err();
     assert!(refused.message().contains("is 64x48 but the annotated image is 192x128"), "{}", refused.message());
     let messages = vec![
-        pb::AddUnlabeledImageRequest { dataset: "toy".into(), file_name: "a.png".into(), image: image(&data.join("unlabeled/000000.png")) },
-        pb::AddUnlabeledImageRequest { dataset: String::new(), file_name: "b.png".into(), image: Some(pb::Image { data: small, ..Default::default() }) },
+        pb::AddUnlabeledImageRequest {
+            dataset: "toy".into(),
+            file_name: "a.png".into(),
+            image: image(&data.join("unlabeled/000000.png")),
+        },
+        pb::AddUnlabeledImageRequest {
+            dataset: String::new(),
+            file_name: "b.png".into(),
+            image: Some(pb::Image { data: small, ..Default::default() }),
+        },
     ];
     let refused = client.add_unlabeled_images(tokio_stream::iter(messages)).await.unwrap_err();
     assert!(refused.message().contains("b.png") && refused.message().contains("64x48"), "{}", refused.message());
-    let bad_name = vec![pb::AddUnlabeledImageRequest { dataset: "toy".into(), file_name: "../x.png".into(), image: image(&data.join("unlabeled/000000.png")) }];
+    let bad_name = vec![pb::AddUnlabeledImageRequest {
+        dataset: "toy".into(),
+        file_name: "../x.png".into(),
+        image: image(&data.join("unlabeled/000000.png")),
+    }];
     assert_eq!(field_of(&client.add_unlabeled_images(tokio_stream::iter(bad_name)).await.unwrap_err()), "file_name");
 
-    let latest = client.get_dataset(pb::GetDatasetRequest { dataset: "toy".into(), revision: 0 }).await.unwrap().into_inner();
+    let latest =
+        client.get_dataset(pb::GetDatasetRequest { dataset: "toy".into(), revision: 0 }).await.unwrap().into_inner();
     assert_eq!((latest.revision, latest.unlabeled_images), (2, 0), "no refused change made a revision");
-    let folders: Vec<_> = std::fs::read_dir(state.path().join("artifacts/datasets/toy")).unwrap().map(|e| e.unwrap().file_name()).collect();
+    let folders: Vec<_> = std::fs::read_dir(state.path().join("artifacts/datasets/toy"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
     assert_eq!(folders.len(), 2, "no staging folder is left behind: {folders:?}");
     server.stop().await.unwrap();
 }

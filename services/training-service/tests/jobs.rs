@@ -47,9 +47,18 @@ async fn a_job_trains_the_model_pr3_train_trains_and_registers_it_once_per_key()
 
     // The same inputs, seed and machine through the library `pr3 train` calls.
     let dataset = pr3_synth::Dataset::load(&data).unwrap();
-    let cfg = training_service::request::Options { seed: 3, epochs: 1, samples_per_epoch: 16, val_samples: 8, parallax_images: 4, no_ssf: true, preset: "quick".into(), ..Default::default() }
-        .train_config()
-        .unwrap();
+    let cfg = training_service::request::Options {
+        seed: 3,
+        epochs: 1,
+        samples_per_epoch: 16,
+        val_samples: 8,
+        parallax_images: 4,
+        no_ssf: true,
+        preset: "quick".into(),
+        ..Default::default()
+    }
+    .train_config()
+    .unwrap();
     let direct = state.path().join("direct");
     pr3_train::train(&dataset, &cfg, tch::Device::Cpu, &direct, pr3_train::silent()).unwrap();
 
@@ -91,7 +100,11 @@ async fn an_incomplete_data_set_or_bad_options_are_refused_with_the_reason() {
     client.create_dataset(pb::CreateDatasetRequest { name: "mug".into() }).await.unwrap();
     let refused = client.submit_job(submit("mug", "", quick_options(1))).await.unwrap_err();
     assert_eq!(refused.code(), Code::FailedPrecondition);
-    assert!(refused.message().contains("mug@1 cannot be trained on yet") && refused.message().contains("background"), "{}", refused.message());
+    assert!(
+        refused.message().contains("mug@1 cannot be trained on yet") && refused.message().contains("background"),
+        "{}",
+        refused.message()
+    );
     let unknown = client.submit_job(submit("teapot", "", quick_options(1))).await.unwrap_err();
     assert_eq!(unknown.code(), Code::NotFound, "{unknown:?}");
     let missing = client.get_job(pb::GetJobRequest { job_id: "job-0123456789abcdef".into() }).await.unwrap_err();

@@ -54,7 +54,8 @@ async fn grpcurl_trains_what_pr3_train_trains_and_a_killed_job_resumes_after_a_r
     .to_string();
     let mut ids = Vec::new();
     for _ in 0..2 {
-        let (ok, out, err) = grpcurl(&["-plaintext", "-d", "@", &addr, "pr3.v1.TrainingService/SubmitJob"], Some(&submit));
+        let (ok, out, err) =
+            grpcurl(&["-plaintext", "-d", "@", &addr, "pr3.v1.TrainingService/SubmitJob"], Some(&submit));
         assert!(ok, "{err}");
         let job: serde_json::Value = serde_json::from_str(&out).unwrap();
         ids.push(job["id"].as_str().unwrap().to_owned());
@@ -100,7 +101,12 @@ async fn grpcurl_trains_what_pr3_train_trains_and_a_killed_job_resumes_after_a_r
     let last = updates.last().unwrap();
     assert_eq!((last.state(), last.model.as_str(), last.attempts), (pb::JobState::Succeeded, "toy@2", 2), "{last:?}");
     // It went on from its checkpoint after epoch 1: epoch 1 was not trained again.
-    let epochs: Vec<u32> = updates.iter().filter_map(|u| u.progress.as_ref()).filter(|p| p.stage == "train" && p.step > 0).map(|p| p.epoch).collect();
+    let epochs: Vec<u32> = updates
+        .iter()
+        .filter_map(|u| u.progress.as_ref())
+        .filter(|p| p.stage == "train" && p.step > 0)
+        .map(|p| p.epoch)
+        .collect();
     assert!(epochs.first().is_some_and(|&e| e >= 2), "first epoch trained after the restart: {epochs:?}");
     assert_eq!(last.progress.as_ref().unwrap().epoch_losses.len(), 3, "{last:?}");
     assert!(!state.join("jobs").join(&job.id).exists(), "an ended job's folder is removed");

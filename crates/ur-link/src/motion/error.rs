@@ -32,7 +32,9 @@ pub enum MotionError {
     NotReady(RobotMode),
     #[error("the arm may not move: safety mode {0:?}")]
     Unsafe(SafetyMode),
-    #[error("the control program is not running (runtime state {0:?}): upload it first (ur_link::upload_control_program)")]
+    #[error(
+        "the control program is not running (runtime state {0:?}): upload it first (ur_link::upload_control_program)"
+    )]
     ProgramNotRunning(RuntimeState),
     #[error("the program that runs is not the PR3 control program ({0}): another client's script? upload ours")]
     NotOurProgram(String),
@@ -68,7 +70,9 @@ pub enum MotionError {
     NotReached { position_m: f64, angle_deg: f64, tolerance: Tolerance },
     #[error("joint move finished {joint_rad:.5} rad from its target on joint {joint} (tolerance {tolerance:?})")]
     JointsNotReached { joint: usize, joint_rad: f64, tolerance: Tolerance },
-    #[error("move did not finish within {seconds:.1} s (at full speed; the speed slider stretches it); the arm was stopped")]
+    #[error(
+        "move did not finish within {seconds:.1} s (at full speed; the speed slider stretches it); the arm was stopped"
+    )]
     Timeout { seconds: f64 },
     #[error("the robot state is {age_ms} ms old (limit {limit_ms} ms): no command goes out on it")]
     StaleState { age_ms: u128, limit_ms: u128 },

@@ -56,9 +56,9 @@ pub fn linear_path(q: &Joints, tcp: &Isometry3<f64>, target: &TcpPose) -> Result
     for i in 1..=PATH_SAMPLES {
         let f = i as f64 / PATH_SAMPLES as f64;
         let flange = from.lerp_slerp(&to, f) * tcp.inverse();
-        let next = UR5E.inverse_nearest(&flange, &near).map_err(|e| {
-            MotionError::Unreachable(format!("{:.0} % along the straight line: {e}", f * 100.0))
-        })?;
+        let next = UR5E
+            .inverse_nearest(&flange, &near)
+            .map_err(|e| MotionError::Unreachable(format!("{:.0} % along the straight line: {e}", f * 100.0)))?;
         if let Some(j) = (0..6).find(|&j| (next[j] - near[j]).abs() > JOINT_JUMP_RAD) {
             return Err(MotionError::Unreachable(format!(
                 "{:.0} % along the straight line joint {j} would turn {:.2} rad at once (a singularity on the path)",

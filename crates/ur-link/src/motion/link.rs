@@ -39,10 +39,7 @@ pub struct Received {
 }
 
 /// Starts the receive task; it ends with the error that ended the stream.
-pub fn spawn_reader(
-    mut reader: SessionReader,
-    tx: watch::Sender<Arc<Received>>,
-) -> JoinHandle<RtdeError> {
+pub fn spawn_reader(mut reader: SessionReader, tx: watch::Sender<Arc<Received>>) -> JoinHandle<RtdeError> {
     tokio::spawn(async move {
         loop {
             match reader.next().await {

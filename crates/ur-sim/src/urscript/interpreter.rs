@@ -228,7 +228,10 @@ impl Interpreter {
                 Flow::Jumped => {}
                 Flow::Yield(wait) => {
                     if self.threads[i].critical > 0 {
-                        return Err((line.number, "physical time (a move, sync or sleep) inside a critical section".into()));
+                        return Err((
+                            line.number,
+                            "physical time (a move, sync or sleep) inside a critical section".into(),
+                        ));
                     }
                     self.advance(i);
                     self.threads[i].wait = wait;
@@ -285,7 +288,8 @@ impl Interpreter {
                     }
                     Some(index) => {
                         let at = self.eval(i, index, ctl)?.integer()?;
-                        let target = if global { self.globals.get_mut(name) } else { self.threads[i].locals.get_mut(name) };
+                        let target =
+                            if global { self.globals.get_mut(name) } else { self.threads[i].locals.get_mut(name) };
                         store_at(target.ok_or_else(|| format!("`{name}` is not defined"))?, at, value)?;
                     }
                 }
@@ -503,12 +507,7 @@ impl Interpreter {
                 Value::binary(op, &a, &b)?
             }
             Expr::Run(name) => {
-                let body = self
-                    .script
-                    .threads
-                    .get(name)
-                    .cloned()
-                    .ok_or_else(|| format!("run: no thread `{name}`"))?;
+                let body = self.script.threads.get(name).cloned().ok_or_else(|| format!("run: no thread `{name}`"))?;
                 self.threads.push(Thread {
                     name: name.clone(),
                     stack: vec![Frame { body, pc: 0, looping: false }],

@@ -6,14 +6,18 @@ use super::ParseError;
 pub enum Token {
     Ident(String),
     /// A number literal; `integer` when it has no point or exponent.
-    Number { value: f64, integer: bool },
+    Number {
+        value: f64,
+        integer: bool,
+    },
     Str(String),
     /// `p[`: the start of a pose literal.
     PoseOpen,
     Punct(&'static str),
 }
 
-const PUNCTUATION: &[&str] = &["==", "!=", "<=", ">=", "(", ")", "[", "]", ",", ":", "=", "<", ">", "+", "-", "*", "/", "%"];
+const PUNCTUATION: &[&str] =
+    &["==", "!=", "<=", ">=", "(", ")", "[", "]", ",", ":", "=", "<", ">", "+", "-", "*", "/", "%"];
 
 /// The tokens of one source line (`line` counts from 1, for errors); a `#` starts a
 /// comment to the end of the line.
@@ -57,9 +61,8 @@ pub fn tokens(text: &str, line: usize) -> Result<Vec<Token>, ParseError> {
                 }
             }
             let text: String = chars[start..i].iter().collect();
-            let value = text
-                .parse::<f64>()
-                .map_err(|_| ParseError { line, message: format!("`{text}` is not a number") })?;
+            let value =
+                text.parse::<f64>().map_err(|_| ParseError { line, message: format!("`{text}` is not a number") })?;
             out.push(Token::Number { value, integer });
         } else if c == '"' || c == '\'' {
             let start = i + 1;

@@ -8,7 +8,10 @@ use std::sync::Arc;
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum Expr {
-    Number { value: f64, integer: bool },
+    Number {
+        value: f64,
+        integer: bool,
+    },
     Bool(bool),
     Str(String),
     Var(String),
@@ -18,7 +21,11 @@ pub enum Expr {
     Neg(Box<Expr>),
     Not(Box<Expr>),
     Binary(&'static str, Box<Expr>, Box<Expr>),
-    Call { name: String, args: Vec<Expr>, named: Vec<(String, Expr)> },
+    Call {
+        name: String,
+        args: Vec<Expr>,
+        named: Vec<(String, Expr)>,
+    },
     /// `run name()`: starts a thread, the value is its handle.
     Run(String),
 }
@@ -84,7 +91,9 @@ pub fn parse(text: &str) -> Result<Script, ParseError> {
         return Err(error(1, "empty program"));
     };
     let name = match first.as_slice() {
-        [Token::Ident(d), Token::Ident(name), Token::Punct("("), Token::Punct(")"), Token::Punct(":")] if d == "def" => {
+        [Token::Ident(d), Token::Ident(name), Token::Punct("("), Token::Punct(")"), Token::Punct(":")]
+            if d == "def" =>
+        {
             name.clone()
         }
         _ => return Err(error(number, "a program starts with `def name():`")),
@@ -153,7 +162,9 @@ impl Parser {
                 }
                 return Ok(None);
             }
-            "def" => return Err(error(number, "functions inside the program are not in the simulator's URScript subset")),
+            "def" => {
+                return Err(error(number, "functions inside the program are not in the simulator's URScript subset"))
+            }
             "if" => {
                 let mut arms = Vec::new();
                 let mut condition = self.condition(number, &toks[1..])?;

@@ -74,7 +74,7 @@ pub async fn spawn(config: training_service::Config) -> Running {
 
 /// Waits for health to say SERVING.
 pub async fn wait_until_serving(url: &str) {
-    use tonic_health::pb::{health_client::HealthClient, health_check_response::ServingStatus, HealthCheckRequest};
+    use tonic_health::pb::{health_check_response::ServingStatus, health_client::HealthClient, HealthCheckRequest};
     for _ in 0..600 {
         let connected = tonic::transport::Endpoint::from_shared(url.to_owned()).unwrap().connect().await;
         if let Ok(mut health) = connected.map(HealthClient::new) {
@@ -97,7 +97,8 @@ pub fn image(path: &Path) -> Option<pb::Image> {
 /// the last revision.
 pub async fn upload(client: &mut TrainingServiceClient<Channel>, name: &str, dir: &Path) -> pb::DatasetRevision {
     client.create_dataset(pb::CreateDatasetRequest { name: name.into() }).await.unwrap();
-    let facts: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("dataset.json")).unwrap()).unwrap();
+    let facts: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("dataset.json")).unwrap()).unwrap();
     let facts = training_service::convert::json_to_struct(&facts);
     client.set_facts(pb::SetFactsRequest { dataset: name.into(), facts }).await.unwrap();
     client
