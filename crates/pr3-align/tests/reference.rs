@@ -220,7 +220,7 @@ fn the_plane_weighs_cells_by_sharpness_and_takes_faint_cells_only_without_a_clea
     assert_eq!(plane_through_cells(&mixed).map(|p| (p.cells, p.clear)), Some((3, 3)), "through the clear cells");
     // ...but give it where they do not: two clear cells and three faint ones, all on
     // one plane.
-    let steep = |x: f64, y: f64| 0.01 + 5e-4 * x;
+    let steep = |x: f64, _y: f64| 0.01 + 5e-4 * x;
     let few = [cell(-40.0, -20.0, steep(-40.0, -20.0), 1.0, 0.8), cell(35.0, -25.0, steep(35.0, -25.0), 1.0, 0.8)];
     let mut sparse = few.to_vec();
     sparse.extend([(20.0, 10.0), (-20.0, 25.0), (40.0, 5.0)].iter().map(|&(x, y)| cell(x, y, steep(x, y), 0.5, 0.3)));
