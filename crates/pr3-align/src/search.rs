@@ -419,9 +419,11 @@ fn half_turn_twin(template: &Template, pyramid: &Pyramid, best: &Candidate, cfg:
 }
 
 /// The best score at `best`'s position over the angles of the symmetry period at
-/// least `MARGIN_TURN_DEG` from its own, in steps of four times the finest level's
-/// angle step (twice as fine gave nearly the same margins, the same failures under
-/// the acceptance's 0.02, for 3.5 ms more per image), without refining position.
+/// least `MARGIN_TURN_DEG` from its own, without refining position: swept in steps
+/// of four times the finest level's angle step (twice as fine gave nearly the same
+/// margins, the same failures under the acceptance's 0.02, for 3.5 ms more per
+/// image), then the best refined by parabola, since a sample can lie up to half a
+/// step from a narrow rival peak (a long, thin object's) that falls off steeply.
 fn best_rival(template: &Template, plane: &Plane, best: &Candidate) -> f32 {
     let k = template.finest;
     let level = template.level(k);
@@ -444,9 +446,6 @@ fn best_rival(template: &Template, plane: &Plane, best: &Candidate) -> f32 {
             (theta, score(theta))
         })
         .reduce(|| (best.theta, -1.0), |a, b| if b.1 > a.1 { b } else { a });
-    // The sweep samples a rival's peak up to half its spacing away, and a narrow
-    // peak (a long, thin object's) falls off steeply within that: the best one
-    // refined by parabola, so that its margin is the peak's, not a sample's.
     ascend([theta], at, [0.5 * spacing], &[0], |p| score(p[0])).1
 }
 

@@ -413,7 +413,7 @@ fn bar(a: f64, b: f64, _: (f64, f64)) -> Option<[f64; 3]> {
 }
 
 #[test]
-fn another_angle_that_would_be_a_failure_is_a_rival_even_under_fifteen_degrees() {
+fn a_rival_angle_a_failure_away_that_explains_the_image_as_well_makes_the_angle_doubtful() {
     use pr3_align::{align_judged, Doubt};
     let cfg = AlignConfig::default();
     let annotated = ImagePose::new(160.0, 120.0, 0.0);
