@@ -10,13 +10,16 @@
 
 use crate::pyramid::Plane;
 use crate::score::{score_placed, Placement};
-use crate::search::{ascend, Candidate};
-use crate::template::Template;
+use crate::search::{ascend, ascend_rounds, Candidate};
+use crate::template::{Template, TemplateLevel};
 
 /// Stencil of the magnification (its logarithm): the ascent reaches 1.75 stencils,
 /// 3.5 %, and no farther, so a view it cannot explain does not swell the template
 /// over its surroundings.
 const LOG_SCALE_STEP: f64 = 0.02;
+
+/// Rounds of the ascent on every pixel of the object (see [`refine_scale`]).
+const DENSE_ROUNDS: usize = 1;
 
 /// The refined candidate (finest-level coordinates) and the magnification found.
 pub(crate) struct Scaled {
@@ -24,20 +27,33 @@ pub(crate) struct Scaled {
     pub scale: f64,
 }
 
-/// `c` (finest level `k`, rigid) refined with the magnification free; its score is
-/// the magnified template's. With `turn_fixed` (the angle decided elsewhere, by the
-/// asymmetric part) the angle stays `c`'s.
-pub(crate) fn refine_scale(template: &Template, plane: &Plane, k: usize, c: &Candidate, turn_fixed: bool) -> Scaled {
-    let level = template.level(k);
+/// `c` (on `plane`, the finest level, rigid) refined with the magnification free;
+/// its score is the magnified template's. With `turn_fixed` (the angle decided
+/// elsewhere, by the asymmetric part) the angle stays `c`'s.
+pub(crate) fn refine_scale(template: &Template, plane: &Plane, c: &Candidate, turn_fixed: bool) -> Scaled {
+    let k = template.finest;
     let theta0 = template.pose.theta_deg;
     // p = [u, v, θ, ln magnification].
-    let score = |p: &[f64; 4]| {
+    let score_on = |level: &TemplateLevel, p: &[f64; 4]| {
         let parallax = template.parallax_at(k, p[0], p[1]);
         score_placed(level, plane, &Placement::magnified(p[0], p[1], p[2] - theta0, p[3].exp(), &parallax))
     };
     let start = [c.u, c.v, c.theta, 0.0];
-    let h = [0.5, 0.5, 0.5 * level.angle_step_deg, LOG_SCALE_STEP];
+    let h = [0.5, 0.5, 0.5 * template.level(k).angle_step_deg, LOG_SCALE_STEP];
     let axes: &[usize] = if turn_fixed { &[0, 1, 3] } else { &[0, 1, 2, 3] };
-    let (p, score) = ascend(start, score(&start), h, axes, score);
+    let sparse = |p: &[f64; 4]| score_on(template.level(k), p);
+    let (mut p, mut score) = ascend(start, sparse(&start), h, axes, sparse);
+    // Where the asymmetric part fixed the angle, the body's own patterns are what
+    // cannot be trusted (a glaze's highlight stays with the light), and more of
+    // them only pull the position: on the lit mug of tests/align.rs, 0.48 → 0.83 px.
+    if let Some(dense) = template.dense_finest().filter(|_| !turn_fixed) {
+        // Every pixel of the object for the last steps, from the sub-grid's peak,
+        // which lies within a fraction of a pixel of the dense one: the stencil the
+        // sub-grid's ascent ended on, DENSE_ROUNDS rounds (its score is the pose's,
+        // no threshold was set on it).
+        let dense_score = |q: &[f64; 4]| score_on(dense, q);
+        let last = h.map(|x| x * 0.25);
+        (p, score) = ascend_rounds(p, dense_score(&p), last, axes, DENSE_ROUNDS, dense_score);
+    }
     Scaled { candidate: Candidate { u: p[0], v: p[1], theta: p[2], score }, scale: p[3].exp() }
 }

@@ -388,7 +388,7 @@ fn align_with(template: &Template, image: &RgbImage, prior: &ImagePose, cfg: &Al
     // margins judge, stays the unmagnified one's, which their thresholds were set on.
     let (found, scale) = if cfg.refine_scale {
         let turn_fixed = template.asymmetric().is_some() && cfg.angle_from_asymmetry;
-        let scaled = refine_scale(template, plane, template.finest, &best, turn_fixed);
+        let scaled = refine_scale(template, plane, &best, turn_fixed);
         (scaled.candidate, Some(scaled.scale))
     } else {
         (best, None)
@@ -584,15 +584,27 @@ pub(crate) fn refine_axes(
 /// scores along each of `axes` in turn, from stencil `h`, halved each round, for
 /// three rounds. Returns the point and its score.
 pub(crate) fn ascend<const N: usize>(
-    mut p: [f64; N],
+    p: [f64; N],
     at_p: f32,
     h: [f64; N],
     axes: &[usize],
     score: impl Fn(&[f64; N]) -> f32,
 ) -> ([f64; N], f32) {
+    ascend_rounds(p, at_p, h, axes, 3, score)
+}
+
+/// [`ascend`] for `rounds` rounds.
+pub(crate) fn ascend_rounds<const N: usize>(
+    mut p: [f64; N],
+    at_p: f32,
+    h: [f64; N],
+    axes: &[usize],
+    rounds: usize,
+    score: impl Fn(&[f64; N]) -> f32,
+) -> ([f64; N], f32) {
     let mut best = at_p;
     let mut h = h;
-    for _round in 0..3 {
+    for _round in 0..rounds {
         for &axis in axes {
             let at = |d: f64| {
                 let mut q = p;

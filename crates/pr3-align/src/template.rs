@@ -11,7 +11,9 @@ use std::path::Path;
 /// the correlation peak is too blunt to separate head from tail.
 const MIN_COARSE_EXTENT_PX: f64 = 12.0;
 const MAX_LEVEL: usize = 5;
-/// Sample points per level at most; more only cost time at the finest levels.
+/// Sample points per level at most for the search and its judgments: more only
+/// cost time there (the finest level's last refinement takes every pixel; see
+/// [`Template::dense_finest`]).
 const MAX_POINTS: usize = 3000;
 /// Coarsest angle step: even a tiny object is searched at 10° or finer.
 const MAX_ANGLE_STEP_DEG: f64 = 10.0;
@@ -86,6 +88,9 @@ pub struct Template {
     interior: Vec<TemplateLevel>,
     /// The finest level's asymmetric part (see [`asymmetric_points`]), if it has one.
     asymmetric: Option<TemplateLevel>,
+    /// The finest level with every pixel of the object, where `levels` keeps a
+    /// sub-grid of it (more than `MAX_POINTS` pixels).
+    dense: Option<TemplateLevel>,
 }
 
 /// How high the template's points stand above the reference point, as fractions of
@@ -165,19 +170,21 @@ impl Template {
         }
         let finest = coarsest.min(1);
         let pyramid = Pyramid::new(image, Some(mask), features, 0, coarsest);
+        let options = |with_ring: bool, sectors: usize, max_points: usize| PointOptions {
+            with_ring,
+            intensity_weight,
+            sectors,
+            centre_weight: cfg.centre_weight,
+            angle_weight: cfg.angle_weight,
+            max_points,
+        };
+        let reference_at = |k: usize| {
+            let scale = 0.5f64.powi(k as i32);
+            (pose.u * scale, pose.v * scale)
+        };
         let build = |with_ring: bool, sectors: usize| {
-            let options = PointOptions {
-                with_ring,
-                intensity_weight,
-                sectors,
-                centre_weight: cfg.centre_weight,
-                angle_weight: cfg.angle_weight,
-            };
             (0..=coarsest)
-                .map(|k| {
-                    let scale = 0.5f64.powi(k as i32);
-                    level_points(pyramid.level(k), (pose.u * scale, pose.v * scale), options)
-                })
+                .map(|k| level_points(pyramid.level(k), reference_at(k), options(with_ring, sectors, MAX_POINTS)))
                 .collect::<Option<Vec<_>>>()
                 .ok_or("the object leaves fewer than 8 sample points, or no contrast in any colour channel, at some pyramid level")
         };
@@ -185,11 +192,9 @@ impl Template {
         // For fitting the parallax: one plain correlation over the object's own
         // pixels measures how well its whole shape fits.
         let interior = build(false, 1)?;
-        let asymmetric = asymmetric_points(
-            pyramid.level(finest),
-            (pose.u * 0.5f64.powi(finest as i32), pose.v * 0.5f64.powi(finest as i32)),
-            intensity_weight,
-        );
+        let asymmetric = asymmetric_points(pyramid.level(finest), reference_at(finest), intensity_weight);
+        let dense = level_points(pyramid.level(finest), reference_at(finest), options(true, cfg.sectors, usize::MAX))
+            .filter(|dense| dense.points.len() > levels[finest].points.len());
         Ok(Self {
             pose,
             symmetry_order: symmetry_order.max(1),
@@ -202,6 +207,7 @@ impl Template {
             levels,
             interior,
             asymmetric,
+            dense,
         })
     }
 
@@ -237,7 +243,7 @@ impl Template {
     /// The template without its ring points (the object's own pixels only), in one
     /// sector.
     pub fn interior_only(&self) -> Self {
-        Self { levels: self.interior.clone(), ..self.clone() }
+        Self { levels: self.interior.clone(), dense: None, ..self.clone() }
     }
 
     /// The parallax at level `k` for the reference point at level coordinates (u, v).
@@ -263,6 +269,14 @@ impl Template {
     pub fn level(&self, k: usize) -> &TemplateLevel {
         &self.levels[k]
     }
+
+    /// The finest level with every pixel of the object, for the last refinement,
+    /// where the search's finest level is a sub-grid of it:
+    /// the sub-grid leaves three in four of a large object's pixels out (jenga's,
+    /// the duck's), and with them their edges' share of the angle's precision.
+    pub fn dense_finest(&self) -> Option<&TemplateLevel> {
+        self.dense.as_ref()
+    }
 }
 
 /// The larger side of the mask's bounding box, native pixels.
@@ -284,6 +298,8 @@ struct PointOptions {
     sectors: usize,
     centre_weight: f64,
     angle_weight: f64,
+    /// More pixels than this are thinned to a regular sub-grid.
+    max_points: usize,
 }
 
 /// How much the features at (x, y) change when the object turns about `reference`
@@ -358,13 +374,13 @@ fn object_and_ring(plane: &Plane, with_ring: bool) -> Vec<(usize, usize, bool)> 
 }
 
 fn level_points(plane: &Plane, reference: (f64, f64), options: PointOptions) -> Option<TemplateLevel> {
-    let PointOptions { with_ring, intensity_weight, sectors, centre_weight, angle_weight } = options;
+    let PointOptions { with_ring, intensity_weight, sectors, centre_weight, angle_weight, max_points } = options;
     let selected = object_and_ring(plane, with_ring);
     if selected.len() < 8 {
         return None;
     }
     // A regular sub-grid keeps the points spread over the whole object.
-    let stride = ((selected.len() as f64 / MAX_POINTS as f64).sqrt().ceil() as usize).max(1);
+    let stride = ((selected.len() as f64 / max_points as f64).sqrt().ceil() as usize).max(1);
     let kept: Vec<_> = selected.into_iter().filter(|&(x, y, _)| x % stride == 0 && y % stride == 0).collect();
     // Pie slices only where each still gets enough points for a stable correlation.
     let count = if kept.len() >= MIN_SECTOR_POINTS * sectors { sectors.clamp(1, MAX_SECTORS) } else { 1 };

@@ -664,3 +664,27 @@ fn a_view_magnified_by_a_nearer_camera_is_found_at_its_centre_and_scale() {
     let off = |a: &Alignment| (a.pose.u - truth.u).hypot(a.pose.v - truth.v);
     assert!(off(&found) < 0.75 * off(&rigid), "magnified {found:?}, rigid {rigid:?}");
 }
+
+#[test]
+fn a_large_object_is_searched_on_a_sub_grid_and_refined_last_on_every_pixel() {
+    // A 240 × 120 px board (120 × 60 on the finest level, some 7000 pixels with its
+    // ring) with stripes along it: more than the search's point budget.
+    let pose = ImagePose::new(160.0, 120.0, 10.0);
+    let (image, mask) = paint_object(pose, |a, b, _| {
+        (a.abs() < 120.0 && b.abs() < 60.0).then(|| [150.0 + 60.0 * (b / 9.0).sin(), 110.0, 60.0 + a.abs() / 3.0])
+    });
+    let board = Template::new(&image, &mask, pose, 1, &AlignConfig::default()).unwrap();
+    let (sparse, dense) = (board.level(board.finest), board.dense_finest().expect("a large object"));
+    let ratio = dense.points.len() as f64 / sparse.points.len() as f64;
+    assert!(
+        (3.5..4.5).contains(&ratio),
+        "{} dense points, {} on the sub-grid",
+        dense.points.len(),
+        sparse.points.len()
+    );
+    // Every pixel the mask covers fully, on the finest level, is a dense point.
+    let inside = dense.points.iter().filter(|p| !p.ring).count();
+    assert!((119 * 59..=121 * 61).contains(&inside), "{inside} of the board's ~7200 finest pixels");
+    // An object within the budget is searched on all its pixels and has no second copy.
+    assert!(template().dense_finest().is_none());
+}
