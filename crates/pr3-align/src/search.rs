@@ -93,12 +93,17 @@ pub struct Acceptance {
     /// The least [`Alignment::angle_margin`]: below it the image hardly tells the
     /// angle found from another (a mug with its handle under an occluder). Set
     /// above the largest margin among the wrong angles of half the mug's test split
-    /// and checked on the other half (bench/RESULTS.md).
+    /// and checked on the other half (bench/RESULTS.md), before the val splits
+    /// existed; checked on them since (session 25): their one wrong angle (the mug's
+    /// 000047) lies at 0.006, the lowest correct margin at 0.016 (a mug), every other
+    /// object's correct ones at 0.054 and up.
     pub min_angle_margin: f64,
     /// The least [`Alignment::part_score`] where the asymmetric part decided the
     /// angle: below it that part (a mug's handle) is not in view, whatever angle
     /// scored best. Set between the wrong angles' highest part score (0.06) and the
-    /// right ones' lowest (0.18) on half of the mug's test split (bench/RESULTS.md).
+    /// right ones' lowest (0.18) on half of the mug's test split (bench/RESULTS.md);
+    /// on the mug's val split since: the wrong one at 0.015, the right ones at 0.079
+    /// (000048, flagged: 1 %) and 0.172 up.
     #[serde(default = "default_min_part_score")]
     pub min_part_score: f64,
     /// The least [`Alignment::twin_margin`]: below it the object turned a half turn,
