@@ -271,9 +271,9 @@ impl Template {
     }
 
     /// The finest level with every pixel of the object, for the last refinement,
-    /// where the search's finest level is a sub-grid of it:
-    /// the sub-grid leaves three in four of a large object's pixels out (jenga's,
-    /// the duck's), and with them their edges' share of the angle's precision.
+    /// where the search's finest level is a sub-grid of it (`None` elsewhere): the
+    /// sub-grid leaves three in four of a large object's pixels out (jenga's, the
+    /// duck's), and with them their edges' share of the angle's precision.
     pub fn dense_finest(&self) -> Option<&TemplateLevel> {
         self.dense.as_ref()
     }
