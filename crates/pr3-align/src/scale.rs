@@ -10,7 +10,7 @@
 
 use crate::pyramid::Plane;
 use crate::score::{score_placed, Placement};
-use crate::search::{ascend, ascend_rounds, Candidate};
+use crate::search::{ascend, ascend_rounds, Candidate, ASCEND_ROUNDS};
 use crate::template::{Template, TemplateLevel};
 
 /// Stencil of the magnification (its logarithm): the ascent reaches 1.75 stencils,
@@ -52,7 +52,7 @@ pub(crate) fn refine_scale(template: &Template, plane: &Plane, c: &Candidate, tu
         // sub-grid's ascent ended on, DENSE_ROUNDS rounds (its score is the pose's,
         // no threshold was set on it).
         let dense_score = |q: &[f64; 4]| score_on(dense, q);
-        let last = h.map(|x| x * 0.25);
+        let last = h.map(|x| x * 0.5f64.powi(ASCEND_ROUNDS as i32 - 1));
         (p, score) = ascend_rounds(p, dense_score(&p), last, axes, DENSE_ROUNDS, dense_score);
     }
     Scaled { candidate: Candidate { u: p[0], v: p[1], theta: p[2], score }, scale: p[3].exp() }

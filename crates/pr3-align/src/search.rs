@@ -587,7 +587,7 @@ pub(crate) fn refine_axes(
 
 /// Coordinate ascent of `score` from `p` (scoring `at_p`): a parabola through three
 /// scores along each of `axes` in turn, from stencil `h`, halved each round, for
-/// three rounds. Returns the point and its score.
+/// [`ASCEND_ROUNDS`] rounds. Returns the point and its score.
 pub(crate) fn ascend<const N: usize>(
     p: [f64; N],
     at_p: f32,
@@ -595,8 +595,11 @@ pub(crate) fn ascend<const N: usize>(
     axes: &[usize],
     score: impl Fn(&[f64; N]) -> f32,
 ) -> ([f64; N], f32) {
-    ascend_rounds(p, at_p, h, axes, 3, score)
+    ascend_rounds(p, at_p, h, axes, ASCEND_ROUNDS, score)
 }
+
+/// Rounds of [`ascend`]: its last stencil is `h` / 2^(ASCEND_ROUNDS − 1).
+pub(crate) const ASCEND_ROUNDS: usize = 3;
 
 /// [`ascend`] for `rounds` rounds.
 pub(crate) fn ascend_rounds<const N: usize>(
