@@ -6,6 +6,7 @@
 
 use image::RgbImage;
 use serde::{Deserialize, Serialize};
+use wide::f32x4;
 
 /// The three channels the correlation compares.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -122,13 +123,13 @@ impl Plane {
         } else {
             (self.clamped(x0, y0), self.clamped(x0 + 1, y0), self.clamped(x0, y0 + 1), self.clamped(x0 + 1, y0 + 1))
         };
-        let mut out = [0.0; 4];
-        for c in 0..4 {
-            let top = p00[c] + (p10[c] - p00[c]) * ax;
-            let bottom = p01[c] + (p11[c] - p01[c]) * ax;
-            out[c] = top + (bottom - top) * ay;
-        }
-        out
+        // All four channels as one SSE vector: per lane the scalar formula's
+        // operations in its order, so bit for bit its result.
+        let [p00, p10, p01, p11] = [p00, p10, p01, p11].map(|p| f32x4::new(*p));
+        let (ax, ay) = (f32x4::splat(ax), f32x4::splat(ay));
+        let top = p00 + (p10 - p00) * ax;
+        let bottom = p01 + (p11 - p01) * ax;
+        (top + (bottom - top) * ay).to_array()
     }
 
     /// The next coarser level: 2×2 box average (an odd last row or column is dropped).

@@ -8,35 +8,41 @@
 
 use crate::pyramid::Plane;
 use crate::template::{TemplateLevel, TemplatePoint};
+use wide::f32x4;
 
+/// Per channel Σ w·x, Σ w·x², Σ t·x, four lanes though the score uses three: a
+/// point and a plane pixel (four channels) are added as one SSE vector, with the
+/// same operations in the same order per lane as scalar code, so the sums are bit
+/// for bit those of three scalar lanes (the compiler did not vectorise the scalar
+/// loop; the fourth lane sums the plane's alpha, unused).
 #[derive(Default)]
 struct Sums {
-    x: [f32; 3],
-    xx: [f32; 3],
-    tx: [f32; 3],
+    x: f32x4,
+    xx: f32x4,
+    tx: f32x4,
 }
 
 impl Sums {
     #[inline]
     fn add(&mut self, p: &TemplatePoint, x: &[f32; 4]) {
-        for c in 0..3 {
-            let wx = p.weight * x[c];
-            self.x[c] += wx;
-            self.xx[c] += wx * x[c];
-            self.tx[c] += p.value[c] * x[c];
-        }
+        let x = f32x4::new(*x);
+        let wx = f32x4::splat(p.weight) * x;
+        self.x += wx;
+        self.xx += wx * x;
+        self.tx += f32x4::new(p.value) * x;
     }
 
     /// `n`: the sum of the points' weights.
     fn zncc(&self, n: f32, weights: &[f32; 3]) -> f32 {
+        let (x, xx, tx) = (self.x.to_array(), self.xx.to_array(), self.tx.to_array());
         let (mut total, mut weight) = (0.0, 0.0);
         for c in 0..3 {
             if weights[c] == 0.0 {
                 continue;
             }
-            let var = self.xx[c] - self.x[c] * self.x[c] / n;
+            let var = xx[c] - x[c] * x[c] / n;
             // A flat image patch correlates with nothing.
-            let ncc = if var > 1e-8 { self.tx[c] / var.sqrt() } else { 0.0 };
+            let ncc = if var > 1e-8 { tx[c] / var.sqrt() } else { 0.0 };
             // A channel whose contrast flipped (a platform of another hue turns the
             // object-against-platform edge round in a chromaticity) gives nothing
             // rather than a penalty that would outvote the channels that agree.
@@ -267,7 +273,34 @@ mod tests {
     use super::*;
 
     fn ring_point(normal: [f32; 2]) -> TemplatePoint {
-        TemplatePoint { dx: 10.0, dy: 0.0, value: [0.0; 3], weight: 1.0, ring: true, normal }
+        TemplatePoint { dx: 10.0, dy: 0.0, value: [0.0; 4], weight: 1.0, ring: true, normal }
+    }
+
+    #[test]
+    fn the_vector_sums_are_the_scalar_sums_bit_for_bit() {
+        // A fixed pseudo-random sequence of points and pixels.
+        let mut state = 12_345u32;
+        let mut next = || {
+            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (state >> 8) as f32 / (1u32 << 24) as f32
+        };
+        let (mut sums, mut scalar) = (Sums::default(), [[0.0f32; 3]; 3]);
+        for _ in 0..1000 {
+            let value = [next() - 0.5, next() - 0.5, next() - 0.5, 0.0];
+            let p = TemplatePoint { value, weight: next(), ..ring_point([0.0; 2]) };
+            let x = [next(), next(), next(), next()];
+            sums.add(&p, &x);
+            for c in 0..3 {
+                let wx = p.weight * x[c];
+                scalar[0][c] += wx;
+                scalar[1][c] += wx * x[c];
+                scalar[2][c] += p.value[c] * x[c];
+            }
+        }
+        for (vector, scalar) in [sums.x, sums.xx, sums.tx].iter().zip(scalar) {
+            let lanes = vector.to_array();
+            assert_eq!(lanes[..3].iter().map(|v| v.to_bits()).collect::<Vec<_>>(), scalar.map(f32::to_bits));
+        }
     }
 
     #[test]

@@ -28,8 +28,10 @@ const MAX_SECTORS: usize = 16;
 pub struct TemplatePoint {
     pub dx: f32,
     pub dy: f32,
-    /// Zero-mean, unit-norm under the weights, and multiplied by the weight.
-    pub value: [f32; 3],
+    /// Zero-mean, unit-norm under the weights, and multiplied by the weight; the
+    /// fourth lane is 0, so that a point and a plane pixel (four channels) are
+    /// correlated as one four-wide vector (the score reads channels 0-2 only).
+    pub value: [f32; 4],
     /// The point's weight in the correlation.
     pub weight: f32,
     /// A point of the ring just outside the mask (the platform), not of the object.
@@ -507,7 +509,9 @@ fn normalised_level(
             let p = plane.data[y * w + x];
             let normal = if ring { outward_normal(plane, x, y) } else { [0.0; 2] };
             let value =
-                std::array::from_fn(|c| if norm[c] > 0.0 { wt * (p[c] - mean[c]) / norm[c].sqrt() } else { 0.0 });
+                std::array::from_fn(
+                    |c| if c < 3 && norm[c] > 0.0 { wt * (p[c] - mean[c]) / norm[c].sqrt() } else { 0.0 },
+                );
             points.push(TemplatePoint {
                 dx: (x as f64 + 0.5 - reference.0) as f32,
                 dy: (y as f64 + 0.5 - reference.1) as f32,
