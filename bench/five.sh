@@ -10,10 +10,12 @@
 # without the alignment, scores `pr3 predict`'s CSV with the independent
 # tools/eval_poses.py, and prints bench/pose_table.py's table over all objects.
 # Extra `pr3 train` flags come from PR3_TRAIN_FLAGS; outputs go to
-# bench/out/five[-TAG]/OBJECT/ (TAG from PR3_BENCH_TAG).
+# bench/out/five[-TAG]/OBJECT/ (TAG from PR3_BENCH_TAG). PR3_PROFILE=release runs
+# target/release/pr3 (`cargo build --release -p pr3-cli` first): the fps of a
+# production build, with the same poses as the dev build's (bench/RESULTS.md).
 set -euo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
-pr3="${CARGO_TARGET_DIR:-$repo/target}/debug/pr3"
+pr3="${CARGO_TARGET_DIR:-$repo/target}/${PR3_PROFILE:-debug}/pr3"
 datasets="$repo/../shared/datasets"
 split=val
 if [ "${1:-}" = "--split" ]; then split=$2; shift 2; fi
