@@ -31,5 +31,7 @@ pub use reference::{
     asymmetric_part_height, cell_heights, fit_reference_offset, gamma_from_cells, plane_through_cells,
     reference_offset_from_cells, silhouette_for, Anchor, CellHeight, CellPlane, ReferenceFit, SceneHeights,
 };
-pub use search::{align, align_judged, Acceptance, AlignConfig, Alignment, AngleSearch, Doubt};
+pub use search::{
+    align, align_judged, align_judged_prepared, Acceptance, AlignConfig, Alignment, AngleSearch, Doubt, PreparedImage,
+};
 pub use template::{ParallaxModel, Silhouette, Template, TemplateLevel, TemplatePoint};

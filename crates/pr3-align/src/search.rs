@@ -336,13 +336,65 @@ pub fn align_judged(template: &Template, image: &RgbImage, prior: &ImagePose, cf
     align_with(template, image, prior, cfg, true)
 }
 
+/// [`align_judged`] on an image prepared beforehand (see [`PreparedImage`]): the same
+/// alignment, bit for bit.
+pub fn align_judged_prepared(
+    template: &Template,
+    image: &PreparedImage,
+    prior: &ImagePose,
+    cfg: &AlignConfig,
+) -> Alignment {
+    align_prepared(template, image, prior, cfg, true)
+}
+
+/// An image made ready to align: resized to the template's native size and its
+/// pyramid built. None of it needs the prior, so a caller can build it while the
+/// network finds the prior (5-6 % of an evaluation's time).
+pub struct PreparedImage {
+    /// The image's own size, which the pose found is scaled back to.
+    own: (u32, u32),
+    /// What the pyramid was built for: the template's native size, features and levels.
+    built_for: ((u32, u32), Features, usize, usize),
+    pyramid: Pyramid,
+}
+
+impl PreparedImage {
+    /// `image` prepared for aligning `template` in it.
+    pub fn new(template: &Template, image: &RgbImage) -> Self {
+        let built_for = (template.native_size, template.features, template.finest, template.coarsest);
+        let pyramid = Pyramid::new(
+            &resized(image, template.native_size),
+            None,
+            template.features,
+            template.finest,
+            template.coarsest,
+        );
+        Self { own: image.dimensions(), built_for, pyramid }
+    }
+}
+
 fn align_with(template: &Template, image: &RgbImage, prior: &ImagePose, cfg: &AlignConfig, judge: bool) -> Alignment {
+    align_prepared(template, &PreparedImage::new(template, image), prior, cfg, judge)
+}
+
+fn align_prepared(
+    template: &Template,
+    image: &PreparedImage,
+    prior: &ImagePose,
+    cfg: &AlignConfig,
+    judge: bool,
+) -> Alignment {
     let native = template.native_size;
-    let own = image.dimensions();
-    let image = resized(image, native);
+    // A programming error, not bad input: the levels would not match.
+    assert_eq!(
+        image.built_for,
+        (native, template.features, template.finest, template.coarsest),
+        "an image prepared for another template"
+    );
+    let own = image.own;
     let prior = prior.rescaled(own, native);
-    let pyramid = Pyramid::new(&image, None, template.features, template.finest, template.coarsest);
-    let mut best = search(template, &pyramid, &prior, cfg);
+    let pyramid = &image.pyramid;
+    let mut best = search(template, pyramid, &prior, cfg);
     if cfg.global_below.is_some_and(|threshold| f64::from(best.score) < threshold) {
         // The whole image holds many more look-alikes than the window (occluder
         // edges, shadows, distractors), and an object hidden enough to fail the
@@ -352,7 +404,7 @@ fn align_with(template: &Template, image: &RgbImage, prior: &ImagePose, cfg: &Al
         // bench/RESULTS.md).
         let whole =
             AlignConfig { search_radius_px: f64::from(native.0.max(native.1)), candidates: 3 * cfg.candidates, ..*cfg };
-        let wide = search(template, &pyramid, &prior, &whole);
+        let wide = search(template, pyramid, &prior, &whole);
         if wide.score > best.score {
             best = wide;
         }
@@ -363,7 +415,7 @@ fn align_with(template: &Template, image: &RgbImage, prior: &ImagePose, cfg: &Al
     // A rival must stand where it would be a failure, were it the truth.
     let slide_min_px = SUCCESS_THRESHOLD * f64::from(native.0) / f64::from(METRIC_SCALE.0);
     let slid_from = best;
-    let slid = slide(template, &pyramid, &slid_from, slide_min_px);
+    let slid = slide(template, pyramid, &slid_from, slide_min_px);
     let best = take_if_better(template, plane, &best, &slid);
     let (best, angle_margin, part_score, twin_margin) = match template.asymmetric().filter(|_| cfg.angle_from_asymmetry)
     {
@@ -377,7 +429,7 @@ fn align_with(template: &Template, image: &RgbImage, prior: &ImagePose, cfg: &Al
                 || judge.then(|| f64::from(best.score - best_rival(template, plane, &best))),
                 || {
                     (judge && template.symmetry_order % 2 == 1)
-                        .then(|| f64::from(best.score - half_turn_twin(template, &pyramid, &best, cfg)))
+                        .then(|| f64::from(best.score - half_turn_twin(template, pyramid, &best, cfg)))
                 },
             );
             (best, margin, None, twin)
@@ -386,7 +438,7 @@ fn align_with(template: &Template, image: &RgbImage, prior: &ImagePose, cfg: &Al
     // The slide's margin holds where neither it nor the angle moved the pose.
     let unmoved = (best.u, best.v, best.theta) == (slid_from.u, slid_from.v, slid_from.theta);
     let position_margin = judge.then(|| {
-        let slid = if unmoved { slid } else { slide(template, &pyramid, &best, slide_min_px) };
+        let slid = if unmoved { slid } else { slide(template, pyramid, &best, slide_min_px) };
         f64::from(slid.margin())
     });
     // The pose from the magnified template; the score, which the acceptance and the

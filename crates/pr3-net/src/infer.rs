@@ -13,7 +13,7 @@ use crate::decode::decode_maps;
 use crate::preprocess::{frame_for, frames_to_tensor};
 use crate::{NetConfig, NetError, PoseHead, Pr3Net};
 use image::{DynamicImage, RgbImage};
-use pr3_align::{align_judged, AlignConfig, Alignment, Doubt, Template};
+use pr3_align::{align_judged_prepared, AlignConfig, Alignment, Doubt, PreparedImage, Template};
 use pr3_types::{GrayFrame, ImagePose};
 use std::path::Path;
 use tch::{nn, Device};
@@ -155,7 +155,21 @@ impl Aligner {
     /// Aligns the template at `network` (native pixels of `image`) and judges the
     /// pose found.
     pub fn estimate(&self, image: &RgbImage, network: ImagePose) -> Estimate {
-        let found = align_judged(&self.template, image, &network, &self.config);
+        self.estimate_prepared(&PreparedImage::new(&self.template, image), network)
+    }
+
+    /// The part of [`Aligner::estimate`] that needs no network pose: `image` resized
+    /// and its pyramid built, to be done while the network runs.
+    pub fn prepare(&self, image: &DynamicImage) -> PreparedImage {
+        match image.as_rgb8() {
+            Some(rgb) => PreparedImage::new(&self.template, rgb),
+            None => PreparedImage::new(&self.template, &image.to_rgb8()),
+        }
+    }
+
+    /// [`Aligner::estimate`] on an image [`Aligner::prepare`]d: the same estimate.
+    pub fn estimate_prepared(&self, image: &PreparedImage, network: ImagePose) -> Estimate {
+        let found = align_judged_prepared(&self.template, image, &network, &self.config);
         Estimate { pose: found.pose, network, alignment: Some(found), doubt: found.doubt(&self.config.accept) }
     }
 }
@@ -185,11 +199,17 @@ impl Estimator {
 
     /// Estimates the pose in one image, with the network's own estimate beside it.
     pub fn estimate_one(&self, image: &DynamicImage) -> Result<Estimate, NetError> {
-        let network = self.model.network.pose(image)?;
-        Ok(match &self.model.aligner {
-            None => Estimate::unaligned(network),
-            Some(aligner) => aligner.estimate(&image.to_rgb8(), network),
-        })
+        let Some(aligner) = &self.model.aligner else {
+            return Ok(Estimate::unaligned(self.model.network.pose(image)?));
+        };
+        // The image's pyramid needs no prior: a second thread builds it while the
+        // network runs on this one (its tensors are not `Sync`, so it stays here).
+        let (network, prepared) = std::thread::scope(|s| {
+            let prepared = s.spawn(|| aligner.prepare(image));
+            let network = self.model.network.pose(image);
+            (network, prepared.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)))
+        });
+        Ok(aligner.estimate_prepared(&prepared, network?))
     }
 
     /// The checkpoint description.

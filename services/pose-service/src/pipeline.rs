@@ -70,13 +70,26 @@ impl Pipeline {
                 Ok((decoded, frame))
             })
             .await?;
-        let NetworkAnswer { pose, batch_size } = model.batcher.infer(frame, deadline).await?;
+        let native = (decoded.width(), decoded.height());
         let input = (model.net_config.input_width, model.net_config.input_height);
-        let network = pose.rescaled(input, (decoded.width(), decoded.height()));
-        let estimate = match model.aligner.clone() {
-            None => Estimate::unaligned(network),
+        // The image's pyramid needs no prior: it is built while the network runs.
+        let (answer, prepared) = match model.aligner.clone() {
+            None => (model.batcher.infer(frame, deadline).await, None),
             Some(aligner) => {
-                self.blocking("aligning the template", move || Ok(aligner.estimate(&decoded.to_rgb8(), network)))
+                let preparing = Arc::clone(&aligner);
+                let (answer, prepared) = tokio::join!(
+                    model.batcher.infer(frame, deadline),
+                    self.blocking("preparing the image", move || Ok(preparing.prepare(&decoded)))
+                );
+                (answer, Some((aligner, prepared?)))
+            }
+        };
+        let NetworkAnswer { pose, batch_size } = answer?;
+        let network = pose.rescaled(input, native);
+        let estimate = match prepared {
+            None => Estimate::unaligned(network),
+            Some((aligner, prepared)) => {
+                self.blocking("aligning the template", move || Ok(aligner.estimate_prepared(&prepared, network)))
                     .await?
             }
         };
