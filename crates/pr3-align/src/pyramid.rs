@@ -123,7 +123,7 @@ impl Plane {
         } else {
             (self.clamped(x0, y0), self.clamped(x0 + 1, y0), self.clamped(x0, y0 + 1), self.clamped(x0 + 1, y0 + 1))
         };
-        // All four channels as one SSE vector: per lane the scalar formula's
+        // All four channels as one vector (SSE, NEON): per lane the scalar formula's
         // operations in its order, so bit for bit its result.
         let [p00, p10, p01, p11] = [p00, p10, p01, p11].map(|p| f32x4::new(*p));
         let (ax, ay) = (f32x4::splat(ax), f32x4::splat(ay));

@@ -11,7 +11,7 @@ use crate::template::{TemplateLevel, TemplatePoint};
 use wide::f32x4;
 
 /// Per channel Σ w·x, Σ w·x², Σ t·x, four lanes though the score uses three: a
-/// point and a plane pixel (four channels) are added as one SSE vector, with the
+/// point and a plane pixel (four channels) are added as one vector (SSE, NEON), with the
 /// same operations in the same order per lane as scalar code, so the sums are bit
 /// for bit those of three scalar lanes (the compiler did not vectorise the scalar
 /// loop; the fourth lane sums the plane's alpha, unused).

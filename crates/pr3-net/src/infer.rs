@@ -12,7 +12,7 @@ use crate::checkpoint::{load_checkpoint, Checkpoint, TEMPLATE_DIR};
 use crate::decode::decode_maps;
 use crate::preprocess::{frame_for, frames_to_tensor};
 use crate::{NetConfig, NetError, PoseHead, Pr3Net};
-use image::{DynamicImage, RgbImage};
+use image::DynamicImage;
 use pr3_align::{align_judged_prepared, AlignConfig, Alignment, Doubt, PreparedImage, Template};
 use pr3_types::{GrayFrame, ImagePose};
 use std::path::Path;
@@ -152,14 +152,8 @@ impl Aligner {
         self.template.native_size
     }
 
-    /// Aligns the template at `network` (native pixels of `image`) and judges the
-    /// pose found.
-    pub fn estimate(&self, image: &RgbImage, network: ImagePose) -> Estimate {
-        self.estimate_prepared(&PreparedImage::new(&self.template, image), network)
-    }
-
-    /// The part of [`Aligner::estimate`] that needs no network pose: `image` resized
-    /// and its pyramid built, to be done while the network runs.
+    /// The part of the alignment that needs no network pose: `image` resized and its
+    /// pyramid built, to be done while the network runs.
     pub fn prepare(&self, image: &DynamicImage) -> PreparedImage {
         match image.as_rgb8() {
             Some(rgb) => PreparedImage::new(&self.template, rgb),
@@ -167,7 +161,8 @@ impl Aligner {
         }
     }
 
-    /// [`Aligner::estimate`] on an image [`Aligner::prepare`]d: the same estimate.
+    /// Aligns the template at `network` (native pixels of the image) in an image
+    /// [`Aligner::prepare`]d, and judges the pose found.
     pub fn estimate_prepared(&self, image: &PreparedImage, network: ImagePose) -> Estimate {
         let found = align_judged_prepared(&self.template, image, &network, &self.config);
         Estimate { pose: found.pose, network, alignment: Some(found), doubt: found.doubt(&self.config.accept) }
