@@ -15,7 +15,14 @@
 # production build, with the same poses as the dev build's (bench/RESULTS.md).
 set -euo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
-pr3="${CARGO_TARGET_DIR:-$repo/target}/${PR3_PROFILE:-debug}/pr3"
+profile=${PR3_PROFILE:-debug}
+case "$profile" in
+    debug) build="cargo build -p pr3-cli" ;;
+    release) build="cargo build --release -p pr3-cli" ;;
+    *) echo "five.sh: PR3_PROFILE must be debug or release, not '$profile'" >&2; exit 2 ;;
+esac
+pr3="${CARGO_TARGET_DIR:-$repo/target}/$profile/pr3"
+[ -x "$pr3" ] || { echo "five.sh: $pr3 is not built; run \`$build\` first" >&2; exit 2; }
 datasets="$repo/../shared/datasets"
 split=val
 if [ "${1:-}" = "--split" ]; then split=$2; shift 2; fi
