@@ -52,6 +52,23 @@ impl AugmentConfig {
         }
     }
 
+    /// No nuisance at all (a window scored as it is).
+    pub fn none() -> Self {
+        Self {
+            block_prob: 0.0,
+            bar_prob: 0.0,
+            distractor_prob: 0.0,
+            shadow_prob: 0.0,
+            gain: (1.0, 1.0),
+            contrast: (1.0, 1.0),
+            gamma: (1.0, 1.0),
+            gradient: 0.0,
+            blur_prob: 0.0,
+            blur_sigma: (0.3, 1.0),
+            noise_sigma: (0.0, 0.0),
+        }
+    }
+
     /// The paper's set plus bars, distractors, shadows, gamma and illumination
     /// gradients, which the rendered test images contain.
     pub fn extended() -> Self {

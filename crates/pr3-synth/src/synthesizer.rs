@@ -103,7 +103,17 @@ fn symmetric_gaussian(w: u32, h: u32, point: (f64, f64), centre: (f64, f64), cop
 impl Synthesizer {
     /// Prepares the annotated view of `dataset` for synthesis with `config`.
     pub fn new(dataset: &Dataset, config: SynthConfig, seed: u64) -> Self {
-        let (w, h) = (config.width, config.height);
+        let size = (config.width, config.height);
+        Self::with_source(dataset, config, seed, size)
+    }
+
+    /// [`Synthesizer::new`] with the annotated view and background resized to
+    /// `source` (width, height) rather than to the output frame: with a source
+    /// larger than the output, each sample is a window of a finer view (the
+    /// heading stage's crops, `center_u`/`center_v` then place the object in the
+    /// window). Sample poses and points are in the output frame as always.
+    pub fn with_source(dataset: &Dataset, config: SynthConfig, seed: u64, source: (u32, u32)) -> Self {
+        let (w, h) = source;
         let native = dataset.native_size();
         let image = GrayFrame::from_image(&dataset.image, w, h);
         let mask = GrayFrame::from_image(&image::DynamicImage::ImageLuma8(dataset.mask.clone()), w, h);
@@ -138,6 +148,12 @@ impl Synthesizer {
         self.pose
     }
 
+    /// The largest distance of the annotated object's mask from its reference
+    /// point, pixels of the source frame.
+    pub fn object_radius(&self) -> f64 {
+        self.object_radius
+    }
+
     /// The reference point and keypoints of the annotated view, input pixels.
     pub fn annotated_points(&self) -> &[(f64, f64)] {
         &self.points
@@ -159,11 +175,12 @@ impl Synthesizer {
         let object_motion = Similarity::about((self.pose.u, self.pose.v), target, turn, scale);
 
         let background_motion = {
+            let source = (self.background.width as f64 / 2.0, self.background.height as f64 / 2.0);
             let center = (w as f64 / 2.0, h as f64 / 2.0);
             let s = cfg.background_shift;
             let shifted = (center.0 + rng.gen_range(-s..=s) * w as f64, center.1 + rng.gen_range(-s..=s) * h as f64);
             let bs = rng.gen_range(cfg.background_scale.0..=cfg.background_scale.1);
-            Similarity::about(center, shifted, rng.gen_range(0.0..360.0), bs)
+            Similarity::about(source, shifted, rng.gen_range(0.0..360.0), bs)
         };
 
         let object = warp(&self.image, &object_motion, w, h, Border::Reflect);
@@ -192,7 +209,7 @@ impl Synthesizer {
 }
 
 /// The largest distance of a foreground pixel (>= 0.5) from `center`.
-fn mask_radius(mask: &GrayFrame, center: (f64, f64)) -> f64 {
+pub fn mask_radius(mask: &GrayFrame, center: (f64, f64)) -> f64 {
     let mut best = 1.0f64;
     for y in 0..mask.height {
         for x in 0..mask.width {

@@ -44,6 +44,21 @@ impl GrayFrame {
         bilinear(x, y, |i, j| self.data[(reflect(j, h) * w + reflect(i, w)) as usize])
     }
 
+    /// The `size`×`size` window whose centre is the continuous point `center`,
+    /// sampled bilinearly with reflection at the borders: what a warp by a pure
+    /// translation taking `center` to the window's centre gives.
+    pub fn window(&self, center: (f64, f64), size: u32) -> Self {
+        let half = size as f64 / 2.0;
+        let (x0, y0) = ((center.0 - half) as f32, (center.1 - half) as f32);
+        let mut data = Vec::with_capacity((size * size) as usize);
+        for y in 0..size {
+            for x in 0..size {
+                data.push(self.sample_reflect(x0 + x as f32 + 0.5, y0 + y as f32 + 0.5));
+            }
+        }
+        Self { width: size, height: size, data }
+    }
+
     /// Samples bilinearly, with zero outside the image (for masks and heatmaps).
     #[inline]
     pub fn sample_zero(&self, x: f32, y: f32) -> f32 {
@@ -86,6 +101,21 @@ fn reflect(i: i64, n: i64) -> i64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_window_is_centred_on_its_point() {
+        let mut f = GrayFrame::filled(10, 8, 0.0);
+        f.data[3 * 10 + 6] = 1.0; // pixel (6, 3)
+                                  // A 4-px window about the corner (6, 3) has that corner at its own centre
+                                  // (2, 2), so pixel (6, 3) of the frame is its pixel (2, 2).
+        let w = f.window((6.0, 3.0), 4);
+        assert_eq!((w.width, w.height), (4, 4));
+        assert_eq!(w.at(2, 2), 1.0);
+        assert_eq!(w.data.iter().sum::<f32>(), 1.0);
+        // Half a pixel further, the pixel is shared among four.
+        let w = f.window((6.5, 3.5), 4);
+        assert!((w.at(1, 1) - 0.25).abs() < 1e-6 && (w.at(2, 2) - 0.25).abs() < 1e-6);
+    }
 
     #[test]
     fn bilinear_sampling_at_centres_and_between() {
