@@ -4,6 +4,7 @@
 //! describes before copying anything, so a file made for another architecture or input size is refused with a message
 //! that names the first difference.
 
+use crate::heading::HeadingConfig;
 use crate::{NetConfig, NetError, Pr3Net};
 use pr3_align::AlignConfig;
 use serde::{Deserialize, Serialize};
@@ -12,6 +13,8 @@ use tch::{nn, Device};
 
 /// File names inside a model folder.
 pub const WEIGHTS_FILE: &str = "model.safetensors";
+/// The heading stage's weights, where the model has one (`Checkpoint::heading`).
+pub const HEADING_WEIGHTS_FILE: &str = "heading.safetensors";
 pub const CONFIG_FILE: &str = "config.json";
 /// Sub-folder with a copy of the data set's `annotated/` view (image, mask,
 /// label), the template that inference aligns at the network's estimate.
@@ -33,6 +36,11 @@ pub struct Checkpoint {
     /// network's pose alone. Configs written before this field existed align.
     #[serde(default = "default_align")]
     pub align: Option<AlignConfig>,
+    /// The heading stage that looks again at a window around the network's
+    /// position (`crate::heading`), if the model has one; configs written before
+    /// it existed have none.
+    #[serde(default)]
+    pub heading: Option<HeadingConfig>,
 }
 
 fn default_align() -> Option<AlignConfig> {
@@ -42,7 +50,7 @@ fn default_align() -> Option<AlignConfig> {
 impl Checkpoint {
     /// A checkpoint description for `net`.
     pub fn new(net: NetConfig, dataset: String, native_size: (u32, u32)) -> Self {
-        Self { format: FORMAT.into(), net, dataset, native_size, align: default_align() }
+        Self { format: FORMAT.into(), net, dataset, native_size, align: default_align(), heading: None }
     }
 }
 
@@ -77,6 +85,9 @@ pub fn read_checkpoint(dir: &Path) -> Result<Checkpoint, NetError> {
         return Err(NetError::Mismatch { path, what: format!("format {:?}, expected {FORMAT:?}", checkpoint.format) });
     }
     checkpoint.net.validate()?;
+    if let Some(heading) = &checkpoint.heading {
+        heading.validate()?;
+    }
     Ok(checkpoint)
 }
 

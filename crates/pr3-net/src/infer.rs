@@ -8,8 +8,9 @@
 //! `Sync`, so any number of threads align with one shared copy. [`Estimator`] puts
 //! them together for the CLI and evaluation; both paths run the same code.
 
-use crate::checkpoint::{load_checkpoint, Checkpoint, TEMPLATE_DIR};
+use crate::checkpoint::{load_checkpoint, Checkpoint, HEADING_WEIGHTS_FILE, TEMPLATE_DIR};
 use crate::decode::decode_maps;
+use crate::heading::Heading;
 use crate::preprocess::{frame_for, frames_to_tensor};
 use crate::{NetConfig, NetError, PoseHead, Pr3Net};
 use image::DynamicImage;
@@ -24,6 +25,9 @@ pub struct Network {
     // Owns the weights that `net` refers to.
     _vs: nn::VarStore,
     net: Pr3Net,
+    /// The second look at a window around the network's position, where the
+    /// model has one: used when the network's pose is the answer (no alignment).
+    heading: Option<Heading>,
     device: Device,
 }
 
@@ -75,7 +79,11 @@ impl Model {
             }),
             None => None,
         };
-        let network = Network { config: checkpoint.net.clone(), _vs: vs, net, device };
+        let heading = match &checkpoint.heading {
+            Some(config) => Some(Heading::load(&dir.join(HEADING_WEIGHTS_FILE), config, device)?),
+            None => None,
+        };
+        let network = Network { config: checkpoint.net.clone(), _vs: vs, net, heading, device };
         Ok(Self { checkpoint, network, aligner })
     }
 }
@@ -112,6 +120,32 @@ impl Network {
         let frame = self.frame(image);
         let pose = self.poses(&[&frame])?[0];
         Ok(self.to_native(&pose, (image.width(), image.height())))
+    }
+
+    /// The network's pose for one image with nothing after it, native pixels:
+    /// PR3Net's, then, where the model has a heading stage, that stage's look
+    /// at a window around it (its angle and its corrected position).
+    pub fn standalone_pose(&self, image: &DynamicImage) -> Result<ImagePose, NetError> {
+        let coarse = self.pose(image)?;
+        let Some(heading) = &self.heading else { return Ok(coarse) };
+        let cfg = heading.config();
+        let gray = GrayFrame::from_image(image, cfg.source_width, cfg.source_height);
+        heading.refine(&gray, (image.width(), image.height()), &coarse)
+    }
+
+    /// The heading stage's configuration, where the model has one.
+    pub fn heading(&self) -> Option<&crate::HeadingConfig> {
+        self.heading.as_ref().map(Heading::config)
+    }
+
+    /// The heading stage's look at `pose` (input pixels) in `source`, the image
+    /// at the stage's source size; the pose unchanged where the model has no
+    /// stage. Input pixels: what a batching server runs after [`Network::poses`].
+    pub fn heading_refined(&self, source: &GrayFrame, pose: &ImagePose) -> Result<ImagePose, NetError> {
+        match &self.heading {
+            Some(heading) => heading.refine(source, (self.config.input_width, self.config.input_height), pose),
+            None => Ok(*pose),
+        }
     }
 
     /// A pose in input pixels rescaled to an image of `native` size.
@@ -187,6 +221,13 @@ impl Estimator {
         self
     }
 
+    /// Drops the model's heading stage: the network's own pose is PR3Net's alone
+    /// (for ablations).
+    pub fn without_heading(mut self) -> Self {
+        self.model.network.heading = None;
+        self
+    }
+
     /// Whether template alignment runs after the network.
     pub fn aligns(&self) -> bool {
         self.model.aligner.is_some()
@@ -195,7 +236,7 @@ impl Estimator {
     /// Estimates the pose in one image, with the network's own estimate beside it.
     pub fn estimate_one(&self, image: &DynamicImage) -> Result<Estimate, NetError> {
         let Some(aligner) = &self.model.aligner else {
-            return Ok(Estimate::unaligned(self.model.network.pose(image)?));
+            return Ok(Estimate::unaligned(self.model.network.standalone_pose(image)?));
         };
         // The image's pyramid needs no prior: a second thread builds it while the
         // network runs on this one (its tensors are not `Sync`, so it stays here).
