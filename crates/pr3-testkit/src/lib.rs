@@ -21,3 +21,20 @@ pub fn untrained_toy_model(data: &Path, seed: u64, out: &Path) {
     cfg.val_samples = 4;
     pr3_train::train(&dataset, &cfg, tch::Device::Cpu, out, pr3_train::silent()).expect("the toy model trains");
 }
+
+/// [`untrained_toy_model`] without template alignment and with an untrained
+/// heading stage: the network's pose is the answer, the stage's look at it
+/// included (what `pr3 predict --no-align` and the pose service then give).
+pub fn untrained_unaligned_toy_model_with_heading(data: &Path, seed: u64, out: &Path) {
+    let dataset = pr3_synth::Dataset::load(data).expect("the toy data set loads");
+    let ablation = pr3_train::Ablation { no_align: true, ..pr3_train::Ablation::default() };
+    let mut cfg = pr3_train::TrainConfig::preset(pr3_train::Preset::Quick, ablation, seed);
+    cfg.net.input_width = 64;
+    cfg.net.input_height = 48;
+    cfg.synthesis = pr3_synth::SynthConfig::extended(64, 48);
+    cfg.epochs = 0;
+    cfg.ssf = false;
+    cfg.val_samples = 4;
+    cfg.heading = Some(pr3_train::HeadingTrainConfig { steps: 0, ..pr3_train::HeadingTrainConfig::quick() });
+    pr3_train::train(&dataset, &cfg, tch::Device::Cpu, out, pr3_train::silent()).expect("the toy model trains");
+}

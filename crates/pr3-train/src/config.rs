@@ -1,5 +1,6 @@
 //! Training configuration and its presets.
 
+use crate::heading::HeadingTrainConfig;
 use pr3_align::AlignConfig;
 use pr3_net::{NetConfig, PoseHead};
 use pr3_synth::SynthConfig;
@@ -81,6 +82,11 @@ pub struct TrainConfig {
     /// view's rotational ambiguity (`pr3_align::angle_from_asymmetry_for`).
     #[serde(default)]
     pub angle_from_part: Option<bool>,
+    /// The heading stage trained after the network, which looks again at a
+    /// window around the network's position when its pose is the answer
+    /// (`None`: none; configs written before it existed have none).
+    #[serde(default)]
+    pub heading: Option<HeadingTrainConfig>,
     pub seed: u64,
     /// Synthesis worker threads.
     pub workers: usize,
@@ -176,6 +182,10 @@ impl TrainConfig {
             reference_offset: true,
             auto_angle_weight: true,
             angle_from_part: None,
+            // Opt-in (`pr3 train --heading`): the cell aligns, and the alignment
+            // searches every angle, so the stage adds training time there for
+            // the network's own pose alone.
+            heading: None,
             seed,
             workers: 1,
         }
@@ -216,6 +226,8 @@ impl TrainConfig {
             reference_offset: false,
             auto_angle_weight: false,
             angle_from_part: None,
+            // The paper has no second look.
+            heading: None,
             seed,
             workers: 2,
         }

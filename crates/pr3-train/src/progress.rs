@@ -6,21 +6,24 @@ use pr3_types::PoseMetrics;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
-/// The two training stages of the paper.
+/// The two training stages of the paper, and the heading stage's.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Stage {
     /// Supervised training on one-to-many synthesis (section III-B).
     Supervised,
     /// Semi-supervised fine-tuning with the translation consistency (section III-C).
     FineTuning,
+    /// The heading stage's training on windows (`crate::heading`).
+    Heading,
 }
 
 impl Stage {
-    /// A short name for logs: `train`, `fine-tune`.
+    /// A short name for logs: `train`, `fine-tune`, `heading`.
     pub fn as_str(self) -> &'static str {
         match self {
             Self::Supervised => "train",
             Self::FineTuning => "fine-tune",
+            Self::Heading => "heading",
         }
     }
 }
@@ -38,6 +41,9 @@ pub enum TrainEvent<'a> {
     Validation(&'a PoseMetrics),
     /// The parallax calibration has aligned `done` of `total` unlabeled images.
     Calibrating { done: usize, total: usize },
+    /// The model's own inference has labeled `done` of `total` unlabeled images
+    /// for the heading stage.
+    Labeling { done: usize, total: usize },
     /// A decision or finding worth a line in a log (the angle weight chosen, the
     /// parallax fitted, why there is no offset), in words.
     Note(&'a str),

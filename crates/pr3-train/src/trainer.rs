@@ -5,6 +5,7 @@ use crate::batch::Batch;
 use crate::calibrate::{calibrate_parallax, template_for, view_dependent_alignment};
 use crate::config::TrainConfig;
 use crate::finetune::{finetune, load_unlabeled};
+use crate::heading::{add_heading, HeadingReport};
 use crate::progress::{Hooks, Stage, TrainEvent};
 use crate::resume;
 use crate::schedule::learning_rate;
@@ -37,6 +38,8 @@ pub struct TrainReport {
     pub wall_time_s: f64,
     pub supervised_s: f64,
     pub finetune_s: f64,
+    /// The heading stage's labeling, training and scores, if it has one.
+    pub heading: Option<HeadingReport>,
     /// Time the training loop spent waiting for synthesis.
     pub data_wait_s: f64,
     pub steps: usize,
@@ -291,7 +294,9 @@ fn run(
                 ..Checkpoint::new(net_cfg.clone(), dataset.meta.name.clone(), dataset.native_size())
             };
             let folder = snap.dir.join(format!("epoch{:03}-t{:05}s", epoch + 1, elapsed.as_secs()));
-            write_model_dir(&folder, &checkpoint, &vs, &report, &dataset.root.join("annotated"))?;
+            write_model_dir(&folder, &checkpoint, &vs, &dataset.root.join("annotated"), |_| {
+                Ok(serde_json::to_string_pretty(&report).expect("report serialises"))
+            })?;
             hooks.note(format!("snapshot after epoch {} written to {}", epoch + 1, folder.display()));
             if !snap.every.is_zero() {
                 let periods = (elapsed.as_secs_f64() / snap.every.as_secs_f64()).floor() + 1.0;
@@ -319,8 +324,9 @@ fn run(
         }
         _ => (None, None),
     };
-    let report = TrainReport {
+    let mut report = TrainReport {
         validation,
+        heading: None,
         parallax,
         wall_time_s: started.elapsed().as_secs_f64(),
         supervised_s,
@@ -334,7 +340,16 @@ fn run(
         config: cfg.clone(),
     };
     let checkpoint = Checkpoint { align, ..Checkpoint::new(net_cfg, dataset.meta.name.clone(), dataset.native_size()) };
-    write_model_dir(out, &checkpoint, &vs, &report, &dataset.root.join("annotated"))?;
+    write_model_dir(out, &checkpoint, &vs, &dataset.root.join("annotated"), |staged| {
+        // The heading stage learns from the unlabeled images as the model being
+        // written labels them, so it is trained in the staged folder.
+        if let Some(h) = &cfg.heading {
+            report.heading =
+                Some(add_heading(hooks, dataset, staged, h, &cfg.synthesis, cfg.seed, cfg.workers, device)?);
+        }
+        report.wall_time_s = started.elapsed().as_secs_f64();
+        Ok(serde_json::to_string_pretty(&report).expect("report serialises"))
+    })?;
     Ok(report)
 }
 
@@ -360,12 +375,15 @@ pub fn validate(
     PoseMetrics::aggregate(&errors).ok_or_else(|| TrainError::Invalid("the validation split is empty".into()))
 }
 
+/// Writes the model folder `out` atomically: the checkpoint and template into a
+/// temporary sibling, then `complete` on it (anything more the model gets there),
+/// whose JSON becomes `metrics.json`, then the rename into place.
 fn write_model_dir(
     out: &Path,
     checkpoint: &Checkpoint,
     vs: &nn::VarStore,
-    report: &impl Serialize,
     annotated: &Path,
+    complete: impl FnOnce(&Path) -> Result<String, TrainError>,
 ) -> Result<(), TrainError> {
     let io = |path: &Path| {
         let path = path.to_path_buf();
@@ -379,8 +397,6 @@ fn write_model_dir(
     std::fs::create_dir_all(&staging).map_err(io(&staging))?;
     let written = (|| {
         save_checkpoint(&staging, checkpoint, vs)?;
-        let metrics = serde_json::to_string_pretty(report).expect("report serialises");
-        std::fs::write(staging.join("metrics.json"), metrics).map_err(io(&staging))?;
         // The annotated view travels with the weights: inference aligns it at the
         // network's estimate, and the model folder must not depend on the data set.
         let template = staging.join(TEMPLATE_DIR);
@@ -388,6 +404,8 @@ fn write_model_dir(
         for file in TEMPLATE_FILES {
             std::fs::copy(annotated.join(file), template.join(file)).map_err(io(&annotated.join(file)))?;
         }
+        let metrics = complete(&staging)?;
+        std::fs::write(staging.join("metrics.json"), metrics).map_err(io(&staging))?;
         Ok::<_, TrainError>(())
     })();
     if let Err(e) = written {

@@ -39,6 +39,7 @@ impl Progress for Recorder {
             TrainEvent::EpochFinished { stage, epoch, .. } => format!("{} {epoch} done", stage.as_str()),
             TrainEvent::Validation(m) => format!("validation {}", m.n),
             TrainEvent::Calibrating { .. } => "calibrating".into(),
+            TrainEvent::Labeling { .. } => "labeling".into(),
             TrainEvent::Note(_) => "note".into(),
         };
         events.push(line);
