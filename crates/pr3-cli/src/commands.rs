@@ -43,6 +43,15 @@ pub struct TrainArgs {
     /// Ablation: no parallax offset from the scene's heights in dataset.json.
     #[arg(long)]
     no_offset: bool,
+    /// Also train the heading stage: a second small network that looks at a
+    /// window around the network's position at a finer scale and gives the
+    /// network's own angle (and a corrected position) where no template
+    /// alignment follows (`pr3 eval --no-align`).
+    #[arg(long)]
+    heading: bool,
+    /// The heading stage's training steps (batches of 32 windows; default 2000).
+    #[arg(long, value_name = "N", requires = "heading")]
+    heading_steps: Option<usize>,
     /// Template alignment: how much a point's weight follows how strongly it
     /// changes when the object turns (0-1). Default (quick): set from how nearly the
     /// annotated view matches itself turned (0 for the duck, 0.25 for the mug).
@@ -144,6 +153,10 @@ pub fn train(args: TrainArgs) -> Result<()> {
     cfg.epochs = args.epochs.unwrap_or(cfg.epochs);
     cfg.finetune_epochs = args.finetune_epochs.unwrap_or(cfg.finetune_epochs);
     cfg.train_samples = args.samples.unwrap_or(cfg.train_samples);
+    if args.heading {
+        let quick = pr3_train::HeadingTrainConfig::quick();
+        cfg.heading = Some(pr3_train::HeadingTrainConfig { steps: args.heading_steps.unwrap_or(quick.steps), ..quick });
+    }
     let dataset = Dataset::load(&args.dataset).context("cannot load the data set")?;
     eprintln!(
         "training {:?} preset on {} ({} unlabeled images), input {}x{}, head {:?}",
@@ -211,6 +224,9 @@ pub struct InferenceArgs {
     /// The network's pose alone: skip the model's template alignment.
     #[arg(long)]
     no_align: bool,
+    /// With --no-align: PR3Net's pose alone, without the model's heading stage.
+    #[arg(long, requires = "no_align")]
+    no_heading: bool,
 }
 
 /// Loads a model folder, with its template alignment unless `--no-align`, and
@@ -218,6 +234,7 @@ pub struct InferenceArgs {
 fn load_estimator(model: &Path, args: &InferenceArgs) -> Result<Estimator> {
     tch::set_num_threads(args.torch_threads);
     let estimator = Estimator::load(model, device(args.device)?).context("cannot load the model")?;
+    let estimator = if args.no_heading { estimator.without_heading() } else { estimator };
     Ok(if args.no_align { estimator.without_alignment() } else { estimator })
 }
 
@@ -414,6 +431,21 @@ pub fn calibrate(model: &Path, dataset: &Path, images: usize) -> Result<()> {
     Ok(())
 }
 
+pub fn heading(model: &Path, dataset: &Path, steps: usize, seed: u64) -> Result<()> {
+    let dataset = Dataset::load(dataset).context("cannot load the data set")?;
+    let (w, h) = dataset.native_size();
+    let cfg = pr3_train::HeadingTrainConfig { steps, ..pr3_train::HeadingTrainConfig::quick() };
+    let progress = crate::progress::TerminalProgress::new();
+    let cancel = pr3_train::CancelToken::new();
+    let hooks = pr3_train::Hooks { progress: &progress, cancel: &cancel };
+    // The window synthesis takes the quick preset's nuisances; its size is the window's.
+    let synthesis = SynthConfig::extended(w, h);
+    let started = std::time::Instant::now();
+    pr3_train::heading::add_heading(hooks, &dataset, model, &cfg, &synthesis, seed, 1, tch::Device::Cpu)?;
+    eprintln!("wrote the heading stage into {} in {:.0} s", model.display(), started.elapsed().as_secs_f64());
+    Ok(())
+}
+
 pub fn synth(
     dataset: &Path,
     out: &Path,
@@ -421,11 +453,17 @@ pub fn synth(
     preset: PresetArg,
     synthesis: Option<SynthesisArg>,
     seed: u64,
+    heading: bool,
 ) -> Result<()> {
     let cfg = TrainConfig::preset(preset.into(), Ablation::default(), seed);
     let synth_cfg = synthesis.map(|s| synthesis_for(s, &cfg)).unwrap_or_else(|| cfg.synthesis.clone());
     let dataset = Dataset::load(dataset).context("cannot load the data set")?;
-    let synth = Synthesizer::new(&dataset, synth_cfg, seed);
+    let synth = if heading {
+        let stage = pr3_train::HeadingTrainConfig::quick();
+        pr3_train::heading::window_synthesizer(&dataset, &stage, &synth_cfg, seed)?.1
+    } else {
+        Synthesizer::new(&dataset, synth_cfg, seed)
+    };
     let samples: Vec<_> = (0..n).map(|i| (i, synth.sample(i))).collect();
     let written = pr3_synth::write::write_samples(out, samples.iter().map(|(i, s)| (*i, s)))
         .with_context(|| format!("cannot write samples to {}", out.display()))?;

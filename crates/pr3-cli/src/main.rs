@@ -150,6 +150,24 @@ enum Command {
         synthesis: Option<SynthesisArg>,
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Write the heading stage's training windows instead of the network's samples.
+        #[arg(long)]
+        heading: bool,
+    },
+    /// Train a heading stage for a model and write it in: a second small network
+    /// that looks at a window around the network's position at a finer scale
+    /// and gives the network's own angle (`pr3 eval --no-align`).
+    Heading {
+        #[arg(long)]
+        model: PathBuf,
+        /// The data set the model was trained on.
+        #[arg(long)]
+        dataset: PathBuf,
+        /// Training steps (batches of 32 windows).
+        #[arg(long, default_value_t = pr3_train::HeadingTrainConfig::quick().steps)]
+        steps: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
     },
     /// Re-fit a model's alignment parallax on a data set's unlabeled images.
     Calibrate {
@@ -176,10 +194,11 @@ fn main() -> ExitCode {
         Command::Predict { model, images, out, maps, inference } => {
             commands::predict(&model, &images, out.as_deref(), maps.as_deref(), &inference)
         }
-        Command::Synth { dataset, out, n, preset, synthesis, seed } => {
-            commands::synth(&dataset, &out, n, preset, synthesis, seed)
+        Command::Synth { dataset, out, n, preset, synthesis, seed, heading } => {
+            commands::synth(&dataset, &out, n, preset, synthesis, seed, heading)
         }
         Command::Calibrate { model, dataset, images } => commands::calibrate(&model, &dataset, images),
+        Command::Heading { model, dataset, steps, seed } => commands::heading(&model, &dataset, steps, seed),
         Command::Bench(args) => bench::run(args),
     };
     match result {

@@ -68,6 +68,11 @@ impl Progress for TerminalProgress {
                     eprintln!("parallax: first alignment {done}/{total} unlabeled images");
                 }
             }
+            TrainEvent::Labeling { done, total } => {
+                if (self.lines && done % (total / 10).max(1) == 0) || (!self.lines && done == total) {
+                    eprintln!("heading stage: labeled {done}/{total} unlabeled images by the model's alignment");
+                }
+            }
             TrainEvent::Note(text) => eprintln!("{text}"),
         }
     }
