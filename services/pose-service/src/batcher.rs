@@ -44,6 +44,9 @@ pub struct NetworkAnswer {
 
 struct Job {
     frame: GrayFrame,
+    /// The image at the heading stage's source size, where the stage is to look
+    /// again at the network's pose.
+    heading: Option<GrayFrame>,
     deadline: Option<Deadline>,
     reply: oneshot::Sender<Result<NetworkAnswer, PoseError>>,
 }
@@ -74,10 +77,16 @@ impl Batcher {
         self.config
     }
 
-    /// Queues `frame` for the network and waits for its pose.
-    pub async fn infer(&self, frame: GrayFrame, deadline: Option<Deadline>) -> Result<NetworkAnswer, PoseError> {
+    /// Queues `frame` for the network and waits for its pose; with `heading`
+    /// (the image at the heading stage's source size) the stage's look at it.
+    pub async fn infer(
+        &self,
+        frame: GrayFrame,
+        heading: Option<GrayFrame>,
+        deadline: Option<Deadline>,
+    ) -> Result<NetworkAnswer, PoseError> {
         let (reply, answer) = oneshot::channel();
-        match self.queue.try_send(Job { frame, deadline, reply }) {
+        match self.queue.try_send(Job { frame, heading, deadline, reply }) {
             Ok(()) => {}
             Err(TrySendError::Full(_)) => {
                 return Err(PoseError::QueueFull { model: self.model.clone(), capacity: self.config.queue_capacity })
@@ -124,7 +133,19 @@ fn run(model: &str, network: Network, jobs: crossbeam_channel::Receiver<Job>, co
         let frames: Vec<&GrayFrame> = live.iter().map(|job| &job.frame).collect();
         // A libtorch failure panics inside tch; it must fail this batch, not the
         // thread that every later request of this model depends on.
-        let poses = match std::panic::catch_unwind(AssertUnwindSafe(|| network.poses(&frames))) {
+        let run = || {
+            let poses = network.poses(&frames)?;
+            // The heading stage looks at one window per image (batch 1): it is a
+            // small share of a network pass.
+            live.iter()
+                .zip(poses)
+                .map(|(job, pose)| match &job.heading {
+                    Some(source) => network.heading_refined(source, &pose),
+                    None => Ok(pose),
+                })
+                .collect::<Result<Vec<_>, _>>()
+        };
+        let poses = match std::panic::catch_unwind(AssertUnwindSafe(run)) {
             Ok(result) => result.map_err(|error| error.to_string()),
             Err(panic) => Err(panic_message(&panic)),
         };

@@ -36,6 +36,10 @@ pub struct ServedModel {
     pub net_config: NetConfig,
     pub batcher: Batcher,
     pub aligner: Option<Arc<Aligner>>,
+    /// For a model that does not align but has a heading stage: the size the
+    /// image is resized to for the stage's windows (the network's pose is then
+    /// the answer, and the stage gives its angle, as `pr3 predict --no-align`).
+    pub heading_source: Option<(u32, u32)>,
 }
 
 impl ServedModel {
@@ -214,6 +218,10 @@ pub async fn load_folder(
         let model = Model::load(&dir, tch::Device::Cpu).map_err(load_error)?;
         model.network.warm_up().map_err(load_error)?;
         let Model { checkpoint, network, aligner } = model;
+        let heading_source = match (&aligner, network.heading()) {
+            (None, Some(h)) => Some((h.source_width, h.source_height)),
+            _ => None,
+        };
         let batcher = Batcher::start(reference.to_string(), network, batching)?;
         Ok(ServedModel {
             reference,
@@ -223,6 +231,7 @@ pub async fn load_folder(
             net_config: checkpoint.net,
             batcher,
             aligner: aligner.map(Arc::new),
+            heading_source,
         })
     })
     .await

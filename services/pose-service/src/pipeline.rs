@@ -8,6 +8,7 @@ use crate::outcome::{judge, Outcome, PlacementWindow};
 use image::{DynamicImage, ImageFormat};
 use pr3_grpc::Deadline;
 use pr3_net::Estimate;
+use pr3_types::GrayFrame;
 use std::io::Cursor;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -63,22 +64,23 @@ impl Pipeline {
         let started = Instant::now();
         let PoseRequest { image, window } = request;
         let for_decoding = Arc::clone(&model);
-        let (decoded, frame) = self
+        let (decoded, frame, heading) = self
             .blocking("decoding the image", move || {
                 let decoded = decode(&image, for_decoding.native_size, &for_decoding.reference)?;
                 let frame = pr3_net::preprocess::frame_for(&for_decoding.net_config, &decoded);
-                Ok((decoded, frame))
+                let heading = for_decoding.heading_source.map(|(w, h)| GrayFrame::from_image(&decoded, w, h));
+                Ok((decoded, frame, heading))
             })
             .await?;
         let native = (decoded.width(), decoded.height());
         let input = (model.net_config.input_width, model.net_config.input_height);
         // The image's pyramid needs no prior: it is built while the network runs.
         let (answer, prepared) = match model.aligner.clone() {
-            None => (model.batcher.infer(frame, deadline).await, None),
+            None => (model.batcher.infer(frame, heading, deadline).await, None),
             Some(aligner) => {
                 let preparing = Arc::clone(&aligner);
                 let (answer, prepared) = tokio::join!(
-                    model.batcher.infer(frame, deadline),
+                    model.batcher.infer(frame, heading, deadline),
                     self.blocking("preparing the image", move || Ok(preparing.prepare(&decoded)))
                 );
                 (answer, Some((aligner, prepared?)))

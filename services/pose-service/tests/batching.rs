@@ -27,7 +27,7 @@ async fn a_flood_is_batched_and_beyond_the_queue_refused_at_once() {
     let calls: Vec<_> = (0..200)
         .map(|i| {
             let (batcher, frame) = (Arc::clone(&batcher), frames[i % frames.len()].clone());
-            tokio::spawn(async move { (i, batcher.infer(frame, None).await) })
+            tokio::spawn(async move { (i, batcher.infer(frame, None, None).await) })
         })
         .collect();
     let (mut answered, mut refused, mut largest_batch) = (0, 0, 0);
@@ -62,9 +62,9 @@ async fn a_request_whose_deadline_passed_in_the_queue_is_dropped() {
     let frame = frames(&toy, &model).remove(0);
     let batcher = Batcher::start("toy@1".into(), model.network, BatchConfig::default()).unwrap();
     let passed = Deadline(tokio::time::Instant::now() - Duration::from_millis(1));
-    let error = batcher.infer(frame.clone(), Some(passed)).await.unwrap_err();
+    let error = batcher.infer(frame.clone(), None, Some(passed)).await.unwrap_err();
     assert!(matches!(error, PoseError::DeadlineInQueue { .. }), "{error}");
     assert_eq!(tonic::Status::from(error).code(), tonic::Code::DeadlineExceeded);
     let later = Deadline(tokio::time::Instant::now() + Duration::from_secs(10));
-    assert!(batcher.infer(frame, Some(later)).await.is_ok());
+    assert!(batcher.infer(frame, None, Some(later)).await.is_ok());
 }

@@ -88,6 +88,40 @@ async fn poses_equal_the_estimators_and_outcomes_agree_with_the_doubt() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_model_without_alignment_answers_with_its_heading_stage_as_predict_does() {
+    let toy = toy(3);
+    let model = toy.dir.path().join("unaligned");
+    pr3_testkit::untrained_unaligned_toy_model_with_heading(&toy.data, 2, &model);
+    let config = pose_service::Config::new(
+        vec![pose_service::ModelArg { name: "toy".into(), dir: model.clone() }],
+        &toy.dir.path().join("state"),
+    );
+    let server = spawn(config).await;
+    wait_until_serving(&server.url()).await;
+    let mut client = PoseServiceClient::connect(server.url()).await.unwrap();
+    let with_heading = pr3_net::Estimator::load(&model, tch::Device::Cpu).unwrap();
+    let without = pr3_net::Estimator::load(&model, tch::Device::Cpu).unwrap().without_heading();
+    let mut moved = 0;
+    for path in toy.test_images() {
+        let image = image::open(&path).unwrap();
+        let expected = with_heading.estimate_one(&image).unwrap().pose;
+        let network = without.estimate_one(&image).unwrap().pose;
+        let pose = client.estimate_pose(request("toy", read(&path))).await.unwrap().into_inner().pose.unwrap();
+        let printed = |x: f64| format!("{x:.4}");
+        assert_eq!(
+            (printed(pose.u), printed(pose.v), printed(pose.theta_deg)),
+            (printed(expected.u), printed(expected.v), printed(expected.theta_deg)),
+            "{}",
+            path.display()
+        );
+        // The stage, untrained, still moves the pose: the service ran it.
+        moved += usize::from((expected.theta_deg - network.theta_deg).abs() > 1e-6);
+    }
+    assert!(moved > 0, "the heading stage changed no pose");
+    server.stop().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn bad_input_gets_a_status_that_names_the_field_and_the_service_keeps_serving() {
     let toy = toy(1);
     let server = spawn(toy_config(&toy)).await;

@@ -80,6 +80,7 @@ impl<F: Fn(&JobProgress) + Send + Sync> Progress for ProgressSink<F> {
             }
             TrainEvent::Validation(_) => progress.stage = "validate".into(),
             TrainEvent::Calibrating { .. } => progress.stage = "calibrate".into(),
+            TrainEvent::Labeling { .. } => progress.stage = "label".into(),
             TrainEvent::Note(text) => progress.note = text.into(),
         }
         progress.elapsed_s = self.started.elapsed().as_secs_f64();
