@@ -7,7 +7,8 @@
 # image, background and unlabeled images only; skipped when the model folder is
 # already there, so a change to the alignment is re-scored on the same network:
 # PR3_RETRAIN=1 trains anew), then `pr3 eval --split SPLIT --details` with and
-# without the alignment, scores `pr3 predict`'s CSV with the independent
+# without the alignment (and, for a model with a heading stage, without both: PR3Net
+# alone, eval-cnn-SPLIT.json), scores `pr3 predict`'s CSV with the independent
 # tools/eval_poses.py, and prints bench/pose_table.py's table over all objects.
 # Extra `pr3 train` flags come from PR3_TRAIN_FLAGS; outputs go to
 # bench/out/five[-TAG]/OBJECT/ (TAG from PR3_BENCH_TAG). PR3_PROFILE=release runs
@@ -44,6 +45,11 @@ for name in "$@"; do
         --details "$out/details-$split.csv" | tee "$out/eval-$split.txt"
     "$pr3" eval --model "$out/model" --dataset "$datasets/$name" --split "$split" --no-align --json \
         --details "$out/details-network-$split.csv" > "$out/eval-network-$split.json"
+    if [ -f "$out/model/heading.safetensors" ]; then
+        # The network alone twice: with its heading stage (above) and PR3Net's pose alone.
+        "$pr3" eval --model "$out/model" --dataset "$datasets/$name" --split "$split" --no-align --no-heading \
+            --json --details "$out/details-cnn-$split.csv" > "$out/eval-cnn-$split.json"
+    fi
     "$pr3" predict --model "$out/model" --images "$datasets/$name/$split"/*.jpg --out "$out/preds-$split.csv" \
         2> "$out/predict-doubts-$split.txt"
     python3 "$datasets/../tools/eval_poses.py" "$datasets/$name" "$out/preds-$split.csv" --split "$split" --json \
