@@ -26,9 +26,10 @@ out="$repo/bench/out/curve/$name"
 rm -rf "$out/model" "$out/model-snapshots"
 mkdir -p "$out"
 start=$(date +%s)
+# PR3Net's curve: without the heading stage, which the snapshots would not have.
 # shellcheck disable=SC2086
 "$pr3" train --dataset "$datasets/$name" --out "$out/model" --preset quick --seed 1 --heatmap-loss softmax \
-    --epochs "$epochs" --snapshot-every-s 300 ${PR3_TRAIN_FLAGS:-} 2>&1 | tee "$out/train.log"
+    --epochs "$epochs" --snapshot-every-s 300 --no-heading ${PR3_TRAIN_FLAGS:-} 2>&1 | tee "$out/train.log"
 echo "$(( $(date +%s) - start ))" > "$out/train_wall_s.txt"
 table="$out/curve.md"
 echo "| snapshot | training time s | supervised steps | val: SR % / APE px / AAE ° | test: SR % / APE px / AAE ° |" > "$table"

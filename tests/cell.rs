@@ -105,12 +105,14 @@ async fn the_taught_cell_revisits_every_viewpoint_relative_to_the_moved_object()
         recipe: "duck".into(),
         model_name: "duck-cell".into(),
         // Shorter than the quick preset: the network only has to bring the template
-        // alignment within reach, which does the precision.
+        // alignment within reach, which does the precision; the cell aligns, so
+        // the heading stage would not be used.
         training: pb::TrainingOptions {
             preset: "quick".into(),
             seed: 1,
             epochs: 2,
             samples_per_epoch: 1000,
+            no_heading: true,
             ..Default::default()
         },
         unlabeled: 40,

@@ -43,15 +43,16 @@ pub struct TrainArgs {
     /// Ablation: no parallax offset from the scene's heights in dataset.json.
     #[arg(long)]
     no_offset: bool,
-    /// Also train the heading stage: a second small network that looks at a
-    /// window around the network's position at a finer scale and gives the
-    /// network's own angle (and a corrected position) where no template
-    /// alignment follows (`pr3 eval --no-align`).
-    #[arg(long)]
-    heading: bool,
-    /// The heading stage's training steps (batches of 32 windows; default 2000).
-    #[arg(long, value_name = "N", requires = "heading")]
-    heading_steps: Option<usize>,
+    /// Train without the heading stage (the quick preset trains one: a second
+    /// small network that looks at a window around the network's position at a
+    /// finer scale and gives the network's own angle, and a corrected position,
+    /// where no template alignment follows, `pr3 eval --no-align`).
+    #[arg(long, conflicts_with = "heading_steps")]
+    no_heading: bool,
+    /// The heading stage's training steps (batches of 32 windows; quick: 2000);
+    /// with the paper preset, which has none, it adds one.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    heading_steps: Option<u64>,
     /// Template alignment: how much a point's weight follows how strongly it
     /// changes when the object turns (0-1). Default (quick): set from how nearly the
     /// annotated view matches itself turned (0 for the duck, 0.25 for the mug).
@@ -153,9 +154,12 @@ pub fn train(args: TrainArgs) -> Result<()> {
     cfg.epochs = args.epochs.unwrap_or(cfg.epochs);
     cfg.finetune_epochs = args.finetune_epochs.unwrap_or(cfg.finetune_epochs);
     cfg.train_samples = args.samples.unwrap_or(cfg.train_samples);
-    if args.heading {
-        let quick = pr3_train::HeadingTrainConfig::quick();
-        cfg.heading = Some(pr3_train::HeadingTrainConfig { steps: args.heading_steps.unwrap_or(quick.steps), ..quick });
+    if args.no_heading {
+        cfg.heading = None;
+    }
+    if let Some(steps) = args.heading_steps {
+        let stage = cfg.heading.take().unwrap_or_else(pr3_train::HeadingTrainConfig::quick);
+        cfg.heading = Some(pr3_train::HeadingTrainConfig { steps: steps as usize, ..stage });
     }
     let dataset = Dataset::load(&args.dataset).context("cannot load the data set")?;
     eprintln!(

@@ -8,7 +8,7 @@ use std::path::Path;
 
 /// Trains a complete model folder for the toy data set at `data` into `out` with no
 /// training steps (the quick preset at 64×48: synthesis set-up, calibration,
-/// template, weights). Its network is untrained, but its template alignment finds
+/// template, weights; no heading stage). Its network is untrained, but its template alignment finds
 /// the toy object; another `seed` gives other weights.
 pub fn untrained_toy_model(data: &Path, seed: u64, out: &Path) {
     let dataset = pr3_synth::Dataset::load(data).expect("the toy data set loads");
@@ -19,6 +19,7 @@ pub fn untrained_toy_model(data: &Path, seed: u64, out: &Path) {
     cfg.epochs = 0;
     cfg.ssf = false;
     cfg.val_samples = 4;
+    cfg.heading = None;
     pr3_train::train(&dataset, &cfg, tch::Device::Cpu, out, pr3_train::silent()).expect("the toy model trains");
 }
 

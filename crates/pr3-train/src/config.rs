@@ -182,10 +182,10 @@ impl TrainConfig {
             reference_offset: true,
             auto_angle_weight: true,
             angle_from_part: None,
-            // Opt-in (`pr3 train --heading`): the cell aligns, and the alignment
-            // searches every angle, so the stage adds training time there for
-            // the network's own pose alone.
-            heading: None,
+            // The network's own pose (`--no-align`) needs it: PR3Net alone is at
+            // chance on the angle (bench/RESULTS.md, session 27). The alignment
+            // does not use it; about 3 of the 15 minutes.
+            heading: Some(HeadingTrainConfig::quick()),
             seed,
             workers: 1,
         }

@@ -23,6 +23,7 @@ fn tiny_config(epochs: usize) -> TrainConfig {
     cfg.finetune_samples = 64;
     cfg.batch_size = 8;
     cfg.learning_rate = 2e-3;
+    cfg.heading = None;
     cfg.workers = 1;
     cfg.net.head = pr3_net::PoseHead::Regression;
     cfg

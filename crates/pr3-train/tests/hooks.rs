@@ -17,6 +17,7 @@ fn small_config() -> TrainConfig {
     cfg.finetune_samples = 16;
     cfg.val_samples = 8;
     cfg.workers = 1;
+    cfg.heading = None;
     cfg
 }
 

@@ -35,6 +35,8 @@ pub fn options_from(o: Option<pb::TrainingOptions>) -> Options {
         finetune_samples: o.finetune_samples,
         parallax_images: o.parallax_images,
         no_ssf: o.no_ssf,
+        heading_steps: o.heading_steps,
+        no_heading: o.no_heading,
     }
 }
 
@@ -49,6 +51,8 @@ fn options_to(o: &Options) -> pb::TrainingOptions {
         finetune_samples: o.finetune_samples,
         parallax_images: o.parallax_images,
         no_ssf: o.no_ssf,
+        heading_steps: o.heading_steps,
+        no_heading: o.no_heading,
     }
 }
 

@@ -18,6 +18,11 @@ pub struct Options {
     pub finetune_samples: u64,
     pub parallax_images: u32,
     pub no_ssf: bool,
+    /// Requests stored before the heading stage existed read as the preset's.
+    #[serde(default)]
+    pub heading_steps: u32,
+    #[serde(default)]
+    pub no_heading: bool,
 }
 
 /// A SubmitJob request as stored.
@@ -66,6 +71,20 @@ impl Options {
         cfg.val_samples = or(self.val_samples, cfg.val_samples);
         cfg.finetune_samples = or(self.finetune_samples, cfg.finetune_samples);
         cfg.parallax_images = or(self.parallax_images as u64, cfg.parallax_images as u64) as usize;
+        match (self.no_heading, self.heading_steps) {
+            (true, 0) => cfg.heading = None,
+            (true, _) => {
+                return Err(TrainingError::invalid(
+                    "options.heading_steps",
+                    "sets the heading stage's training, which options.no_heading leaves out: give one of the two",
+                ))
+            }
+            (false, 0) => {}
+            (false, steps) => {
+                let stage = cfg.heading.take().unwrap_or_else(pr3_train::HeadingTrainConfig::quick);
+                cfg.heading = Some(pr3_train::HeadingTrainConfig { steps: steps as usize, ..stage });
+            }
+        }
         if cfg.train_samples < cfg.batch_size as u64 {
             return Err(TrainingError::invalid(
                 "options.samples_per_epoch",
@@ -91,6 +110,29 @@ mod tests {
         assert_eq!((paper.preset, paper.ssf), (Preset::Paper, false));
         let error = Options { preset: "fast".into(), ..Options::default() }.train_config().unwrap_err();
         assert!(error.to_string().starts_with("options.preset: \"fast\" is not a preset"), "{error}");
+    }
+
+    #[test]
+    fn the_heading_stage_follows_its_options() {
+        let quick = Options::default().train_config().unwrap();
+        assert_eq!(quick.heading.as_ref().map(|h| h.steps), Some(2000));
+        assert_eq!(Options { no_heading: true, ..Options::default() }.train_config().unwrap().heading, None);
+        let short = Options { heading_steps: 300, ..Options::default() }.train_config().unwrap();
+        assert_eq!(short.heading.map(|h| h.steps), Some(300));
+        // The paper preset has none; asking for steps adds one.
+        let paper = Options { preset: "paper".into(), heading_steps: 300, ..Options::default() };
+        assert_eq!(paper.train_config().unwrap().heading.map(|h| h.steps), Some(300));
+        let both = Options { no_heading: true, heading_steps: 300, ..Options::default() }.train_config().unwrap_err();
+        assert!(both.to_string().starts_with("options.heading_steps: "), "{both}");
+    }
+
+    #[test]
+    fn a_request_stored_before_the_heading_options_reads_back() {
+        let old = r#"{"dataset":"duck","revision":3,"model_name":"duck","options":{"preset":"quick","seed":1,"epochs":0,"finetune_epochs":0,"samples_per_epoch":0,"val_samples":0,"finetune_samples":0,"parallax_images":0,"no_ssf":false}}"#;
+        assert_eq!(
+            JobRequest::from_json(old).unwrap().options,
+            Options { preset: "quick".into(), seed: 1, ..Options::default() }
+        );
     }
 
     #[test]

@@ -54,6 +54,7 @@ async fn a_job_trains_the_model_pr3_train_trains_and_registers_it_once_per_key()
         val_samples: 8,
         parallax_images: 4,
         no_ssf: true,
+        no_heading: true,
         preset: "quick".into(),
         ..Default::default()
     }

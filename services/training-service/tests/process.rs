@@ -48,7 +48,7 @@ async fn grpcurl_trains_what_pr3_train_trains_and_a_killed_job_resumes_after_a_r
     upload(&mut client, "toy", &data).await;
     let submit = serde_json::json!({
         "dataset": "toy",
-        "options": {"preset": "quick", "seed": 3, "epochs": 1, "samplesPerEpoch": 16, "noSsf": true},
+        "options": {"preset": "quick", "seed": 3, "epochs": 1, "samplesPerEpoch": 16, "noSsf": true, "headingSteps": 40},
         "idempotencyKey": "mes-order-4711",
     })
     .to_string();
@@ -68,13 +68,15 @@ async fn grpcurl_trains_what_pr3_train_trains_and_a_killed_job_resumes_after_a_r
     let last = updates.last().unwrap();
     assert_eq!(last["state"], "JOB_STATE_SUCCEEDED", "{last}");
     assert_eq!(last["model"], "toy@1");
-    assert!(updates.len() >= 2 && updates.iter().any(|u| u["progress"]["stage"] == "train"), "{out}");
+    for stage in ["train", "label", "heading"] {
+        assert!(updates.iter().any(|u| u["progress"]["stage"] == stage), "no {stage} stage in {out}");
+    }
 
     // The real `pr3 train` on the same folder, seed and options.
     let direct = tmp.path().join("direct");
     let trained = Command::new(pr3_testkit::process::pr3_binary(Path::new(env!("CARGO_BIN_EXE_training-service"))))
         .args(["train", "--dataset", data.to_str().unwrap(), "--out", direct.to_str().unwrap()])
-        .args(["--seed", "3", "--epochs", "1", "--samples", "16", "--no-ssf"])
+        .args(["--seed", "3", "--epochs", "1", "--samples", "16", "--no-ssf", "--heading-steps", "40"])
         .output()
         .unwrap();
     assert!(trained.status.success(), "{}", String::from_utf8_lossy(&trained.stderr));

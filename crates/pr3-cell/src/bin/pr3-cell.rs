@@ -104,6 +104,9 @@ async fn run(args: Args) -> Result<bool> {
             seed: args.seed,
             epochs: args.epochs,
             samples_per_epoch: args.samples_per_epoch,
+            // The cell's pose service aligns, and the alignment searches every
+            // angle: the heading stage (3 minutes) would go unused.
+            no_heading: true,
             ..Default::default()
         },
         unlabeled: args.unlabeled,

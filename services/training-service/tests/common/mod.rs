@@ -18,7 +18,8 @@ pub fn toy() -> (tempfile::TempDir, PathBuf) {
     (dir, data)
 }
 
-/// Options that train the toy in seconds: one short epoch, no fine-tuning.
+/// Options that train the toy in seconds: one short epoch, no fine-tuning, no
+/// heading stage.
 pub fn quick_options(seed: u64) -> pb::TrainingOptions {
     pb::TrainingOptions {
         preset: "quick".into(),
@@ -28,6 +29,7 @@ pub fn quick_options(seed: u64) -> pb::TrainingOptions {
         val_samples: 8,
         parallax_images: 4,
         no_ssf: true,
+        no_heading: true,
         ..Default::default()
     }
 }
