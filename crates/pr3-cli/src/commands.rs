@@ -45,7 +45,7 @@ pub struct TrainArgs {
     no_offset: bool,
     /// Train without the heading stage (the quick preset trains one: a second
     /// small network that looks at a window around the network's position at a
-    /// finer scale and gives the network's own angle, and a corrected position,
+    /// fixed object size and gives the network's own angle, and a corrected position,
     /// where no template alignment follows, `pr3 eval --no-align`).
     #[arg(long, conflicts_with = "heading_steps")]
     no_heading: bool,

@@ -155,7 +155,7 @@ enum Command {
         heading: bool,
     },
     /// Train a heading stage for a model and write it in: a second small network
-    /// that looks at a window around the network's position at a finer scale
+    /// that looks at a window around the network's position, the object at a fixed size,
     /// and gives the network's own angle (`pr3 eval --no-align`).
     Heading {
         #[arg(long)]

@@ -1,14 +1,15 @@
 //! The heading stage: a second, small CNN that looks again at a window around
-//! the position PR3Net found, at a finer scale than PR3Net's input, and gives the
-//! object's angle and a correction of its position.
+//! the position PR3Net found, the object at one fixed size, and gives the object's
+//! angle and a correction of its position.
 //!
-//! Why a second look: at PR3Net's 112×75 input the duck is about 12 px long. Its
-//! reference point's heatmap finds where it is, but its keypoints' heatmaps are
-//! rings around it (bench/RESULTS.md, sessions 14 and 19): the input does not
-//! resolve which way it faces, and training four times longer did not change that.
-//! The window shows the object at one size whatever its size in the image (its
-//! radius a third of the window), so a few thousand steps of a network this small
-//! see enough of it.
+//! Why a second look: at PR3Net's 112×75 input the duck's radius is about 14 px.
+//! Its reference point's heatmap finds where it is, but its keypoints' heatmaps
+//! are rings around it (bench/RESULTS.md, sessions 14 and 20): the network does
+//! not tell which way it faces, and training four times longer did not change
+//! that. The window is centred on the object and shows it at one size whatever its
+//! size in the image (its radius a third of the window: the duck's image at
+//! 128 × 86, the mug's at 100 × 67, not finer than PR3Net's), so the angle is all
+//! a network this small has to learn, and a few thousand steps see enough of it.
 //!
 //! The angle is a distribution over bins of one symmetry period (a classification,
 //! so a head/tail doubt is two peaks, not their mean), the position a regression of

@@ -1,5 +1,6 @@
 //! Training the heading stage (`pr3_net::heading`) on windows of the same
-//! one-to-many synthesis PR3Net learns from, at the window's finer scale.
+//! one-to-many synthesis PR3Net learns from, at the window's scale, and windows
+//! of the unlabeled images at the model's own accepted poses.
 
 use crate::progress::{Hooks, Stage, TrainEvent};
 use crate::schedule::learning_rate;
