@@ -94,27 +94,45 @@ pub struct HeadingOutput {
     pub offset: Tensor,
 }
 
+/// What the stage reads in one window.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WindowReading {
+    /// The turn from the annotated angle, degrees within one period ([`decode_turn`]).
+    pub turn_deg: f64,
+    /// The reference point's offset from the window's centre, object radii.
+    pub offset: (f64, f64),
+}
+
+impl HeadingOutput {
+    /// Each window's reading, in the batch's order.
+    pub fn readings(&self, config: &HeadingConfig) -> Result<Vec<WindowReading>, NetError> {
+        let cpu = tch::Device::Cpu;
+        let probabilities = Vec::<Vec<f64>>::try_from(self.logits.softmax(1, Kind::Double).to_device(cpu))?;
+        let offsets = Vec::<Vec<f64>>::try_from(self.offset.to_kind(Kind::Double).to_device(cpu))?;
+        Ok(probabilities
+            .iter()
+            .zip(offsets)
+            .map(|(p, o)| WindowReading { turn_deg: decode_turn(p, config), offset: (o[0], o[1]) })
+            .collect())
+    }
+}
+
 impl HeadingNet {
     /// Builds the variables under `path`.
     pub fn new(path: &nn::Path, config: &HeadingConfig) -> Self {
         let mut input = 1;
-        let blocks = config
-            .widths
-            .iter()
-            .enumerate()
-            .map(|(i, &width)| {
-                let p = path / format!("block{}", i + 1);
-                // The first block runs on the most pixels: one convolution there.
-                let layers = if i == 0 { 1 } else { 2 };
-                (0..layers)
-                    .map(|j| {
-                        let layer = ConvBnRelu::new(&(&p / format!("conv{}", j + 1)), input, width, 1);
-                        input = width;
-                        layer
-                    })
-                    .collect()
-            })
-            .collect();
+        let mut blocks = Vec::with_capacity(config.widths.len());
+        for (i, &width) in config.widths.iter().enumerate() {
+            let p = path / format!("block{}", i + 1);
+            // The first block runs on the most pixels: one convolution there.
+            let layers = if i == 0 { 1 } else { 2 };
+            let mut block = Vec::with_capacity(layers);
+            for j in 0..layers {
+                block.push(ConvBnRelu::new(&(&p / format!("conv{}", j + 1)), input, width, 1));
+                input = width;
+            }
+            blocks.push(block);
+        }
         let side = i64::from(config.window / 16);
         let flat = config.widths[3] * side * side;
         let fc1 = nn::linear(path / "fc1", flat, config.fc_hidden, Default::default());
@@ -215,11 +233,10 @@ impl Heading {
             let window = gray.window((at.u, at.v), cfg.window);
             let input = crate::preprocess::frames_to_tensor(&[&window], self.device);
             let out = tch::no_grad(|| self.net.forward(&input, false));
-            let probabilities =
-                Vec::<f64>::try_from(out.logits.softmax(1, Kind::Double).get(0).to_device(tch::Device::Cpu))?;
-            let offset = Vec::<f64>::try_from(out.offset.get(0).to_kind(Kind::Double).to_device(tch::Device::Cpu))?;
-            turn = decode_turn(&probabilities, cfg);
-            at = ImagePose::new(at.u + offset[0] * cfg.object_radius_px, at.v + offset[1] * cfg.object_radius_px, 0.0);
+            let reading = out.readings(cfg)?[0];
+            turn = reading.turn_deg;
+            let r = cfg.object_radius_px;
+            at = ImagePose::new(at.u + reading.offset.0 * r, at.v + reading.offset.1 * r, 0.0);
         }
         let found = ImagePose::new(at.u, at.v, wrap_deg_360(cfg.annotated_theta_deg + turn));
         Ok(found.rescaled(source, native))

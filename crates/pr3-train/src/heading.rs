@@ -6,7 +6,7 @@ use crate::progress::{Hooks, Stage, TrainEvent};
 use crate::schedule::learning_rate;
 use crate::TrainError;
 use pr3_net::checkpoint::{read_checkpoint, write_config, HEADING_WEIGHTS_FILE};
-use pr3_net::heading::{decode_turn, heading_loss, HeadingConfig, HeadingNet};
+use pr3_net::heading::{heading_loss, HeadingConfig, HeadingNet};
 use pr3_net::preprocess::frames_to_tensor;
 use pr3_net::Estimator;
 use pr3_synth::augment::AugmentConfig;
@@ -160,12 +160,12 @@ pub fn label_unlabeled(
     let paths = &dataset.unlabeled;
     let started = std::time::Instant::now();
     let mut labeled = Vec::with_capacity(paths.len());
+    let source = (config.source_width, config.source_height);
     for (i, path) in paths.iter().enumerate() {
         hooks.cancel.check()?;
         let image = read_image(path)?;
         let estimate = estimator.estimate_one(&image)?;
         if estimate.alignment.is_some() && estimate.doubt.is_none() {
-            let source = (config.source_width, config.source_height);
             let gray = GrayFrame::from_image(&image, source.0, source.1);
             labeled.push(LabeledImage { gray, pose: estimate.pose.rescaled((image.width(), image.height()), source) });
         }
@@ -291,16 +291,13 @@ fn validate(
     let centre = config.window as f64 / 2.0;
     for chunk in samples.chunks(64) {
         let out = tch::no_grad(|| net.forward(&windows_of(chunk, device), false));
-        let probabilities = out.logits.softmax(1, tch::Kind::Double).to_device(Device::Cpu);
-        let offsets = Vec::<Vec<f64>>::try_from(out.offset.to_kind(tch::Kind::Double).to_device(Device::Cpu))?;
-        for (i, s) in chunk.iter().enumerate() {
-            let row = Vec::<f64>::try_from(probabilities.get(i as i64))?;
-            let theta = annotated + decode_turn(&row, config);
+        for (s, reading) in chunk.iter().zip(out.readings(config)?) {
+            let theta = annotated + reading.turn_deg;
             let error = angle_error_deg(theta, s.pose.theta_deg, config.symmetry_order);
             within += usize::from(error < 10.0);
             angle += error;
-            let found =
-                (centre + offsets[i][0] * config.object_radius_px, centre + offsets[i][1] * config.object_radius_px);
+            let r = config.object_radius_px;
+            let found = (centre + reading.offset.0 * r, centre + reading.offset.1 * r);
             position += (found.0 - s.pose.u).hypot(found.1 - s.pose.v);
             start += (centre - s.pose.u).hypot(centre - s.pose.v);
         }
