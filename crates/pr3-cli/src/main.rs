@@ -164,8 +164,9 @@ enum Command {
         #[arg(long)]
         dataset: PathBuf,
         /// Training steps (batches of 32 windows).
-        #[arg(long, default_value_t = pr3_train::HeadingTrainConfig::quick().steps)]
-        steps: usize,
+        #[arg(long, default_value_t = pr3_train::HeadingTrainConfig::quick().steps as u64,
+              value_parser = clap::value_parser!(u64).range(1..))]
+        steps: u64,
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
@@ -198,7 +199,7 @@ fn main() -> ExitCode {
             commands::synth(&dataset, &out, n, preset, synthesis, seed, heading)
         }
         Command::Calibrate { model, dataset, images } => commands::calibrate(&model, &dataset, images),
-        Command::Heading { model, dataset, steps, seed } => commands::heading(&model, &dataset, steps, seed),
+        Command::Heading { model, dataset, steps, seed } => commands::heading(&model, &dataset, steps as usize, seed),
         Command::Bench(args) => bench::run(args),
     };
     match result {
