@@ -12,6 +12,7 @@
 //! channel, which is what light and colour-temperature changes mostly are.
 
 mod ambiguity;
+mod bare;
 mod error;
 mod parallax;
 mod part;
@@ -34,4 +35,4 @@ pub use reference::{
 pub use search::{
     align, align_judged, align_judged_prepared, Acceptance, AlignConfig, Alignment, AngleSearch, Doubt, PreparedImage,
 };
-pub use template::{ParallaxModel, Silhouette, Template, TemplateLevel, TemplatePoint};
+pub use template::{ParallaxModel, Silhouette, Template, TemplateLevel, TemplatePoint, BACKGROUND_FILE};

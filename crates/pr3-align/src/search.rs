@@ -1,5 +1,6 @@
 //! Coarse-to-fine pose search.
 
+use crate::bare::BareMap;
 use crate::part::angle_from_part;
 use crate::pyramid::{resized, Features, Plane, Pyramid};
 use crate::scale::refine_scale;
@@ -123,6 +124,13 @@ pub struct Acceptance {
     /// and up (bench/RESULTS.md).
     #[serde(default = "default_min_position_margin")]
     pub min_position_margin: f64,
+    /// The largest [`Alignment::bare_share`] accepted. Chosen on the dev objects' val
+    /// splits, halfway between the highest share of a correct pose (jenga's 000095,
+    /// 0.056: 6.8° off, its far end under a plate) and the lowest of a failure that
+    /// shows any (jenga's 000089, slid 20 px along the block, 0.145); every other
+    /// object's correct poses lie at 0.0074 and under (bench/RESULTS.md).
+    #[serde(default = "default_max_bare_share")]
+    pub max_bare_share: f64,
 }
 
 fn default_min_part_score() -> f64 {
@@ -137,6 +145,10 @@ fn default_min_position_margin() -> f64 {
     0.025
 }
 
+fn default_max_bare_share() -> f64 {
+    0.1
+}
+
 impl Default for Acceptance {
     fn default() -> Self {
         Self {
@@ -145,6 +157,7 @@ impl Default for Acceptance {
             min_part_score: default_min_part_score(),
             min_twin_margin: default_min_twin_margin(),
             min_position_margin: default_min_position_margin(),
+            max_bare_share: default_max_bare_share(),
         }
     }
 }
@@ -166,6 +179,9 @@ pub enum Doubt {
     /// The object slid along itself, as far as a failure's distance or farther,
     /// matches nearly as well: the image hardly tells where along it the object is.
     AmbiguousPosition,
+    /// Part of the object, as placed, lies on bare platform: the pose is off the
+    /// object (slid along it, or turned onto an occluder's edge).
+    BarePlatform,
 }
 
 impl Doubt {
@@ -177,6 +193,7 @@ impl Doubt {
             Self::AmbiguousAngle => "ambiguous_angle",
             Self::HalfTurnTwin => "half_turn_twin",
             Self::AmbiguousPosition => "ambiguous_position",
+            Self::BarePlatform => "bare_platform",
         }
     }
 
@@ -210,6 +227,12 @@ impl Doubt {
                  the image hardly tells where along the object it stands (an end hidden, most likely)",
                 found.position_margin.unwrap_or_default(),
                 accept.min_position_margin
+            ),
+            Self::BarePlatform => format!(
+                "doubtful pose: {:.1} % of the object, as placed, lies on bare platform (at most {:.1} % accepted); \
+                 the pose is most likely slid off the object or turned onto an occluder's edge",
+                100.0 * found.bare_share.unwrap_or_default(),
+                100.0 * accept.max_bare_share
             ),
         }
     }
@@ -285,6 +308,11 @@ pub struct Alignment {
     /// The view's magnification relative to the annotated one's, as the last
     /// refinement found it; `None` without `AlignConfig::refine_scale` (not measured).
     pub scale: Option<f64>,
+    /// The share of the object, as placed, that lies on bare platform (see
+    /// `bare.rs`): near 0 where the pose is right, however much of the object is
+    /// hidden, since what hides it is not the platform. Measured by [`align_judged`]
+    /// for a template with a background ([`Template::with_background`]).
+    pub bare_share: Option<f64>,
 }
 
 impl Alignment {
@@ -301,6 +329,8 @@ impl Alignment {
             Some(Doubt::HalfTurnTwin)
         } else if self.position_margin.is_some_and(|m| m < accept.min_position_margin) {
             Some(Doubt::AmbiguousPosition)
+        } else if self.bare_share.is_some_and(|b| b > accept.max_bare_share) {
+            Some(Doubt::BarePlatform)
         } else {
             None
         }
@@ -356,20 +386,20 @@ pub struct PreparedImage {
     /// What the pyramid was built for: the template's native size, features and levels.
     built_for: ((u32, u32), Features, usize, usize),
     pyramid: Pyramid,
+    /// Where it shows the bare platform, for a template with a background.
+    bare: Option<BareMap>,
 }
 
 impl PreparedImage {
     /// `image` prepared for aligning `template` in it.
     pub fn new(template: &Template, image: &RgbImage) -> Self {
         let built_for = (template.native_size, template.features, template.finest, template.coarsest);
-        let pyramid = Pyramid::new(
-            &resized(image, template.native_size),
-            None,
-            template.features,
-            template.finest,
-            template.coarsest,
+        let native = resized(image, template.native_size);
+        let (pyramid, bare) = rayon::join(
+            || Pyramid::new(&native, None, template.features, template.finest, template.coarsest),
+            || template.background.as_ref().map(|b| b.compare(&native)),
         );
-        Self { own: image.dimensions(), built_for, pyramid }
+        Self { own: image.dimensions(), built_for, pyramid, bare }
     }
 }
 
@@ -451,7 +481,20 @@ fn align_prepared(
         (best, None)
     };
     let pose = ImagePose::new(found.u * level_px, found.v * level_px, found.theta).rescaled(native, own);
-    Alignment { pose, score: f64::from(best.score), angle_margin, part_score, twin_margin, position_margin, scale }
+    let bare_share = image.bare.as_ref().filter(|_| judge).and_then(|map| {
+        let (u, v) = (found.u * level_px, found.v * level_px);
+        template.footprint.bare_share(map, (u, v), found.theta - template.pose.theta_deg, scale.unwrap_or(1.0))
+    });
+    Alignment {
+        pose,
+        score: f64::from(best.score),
+        angle_margin,
+        part_score,
+        twin_margin,
+        position_margin,
+        scale,
+        bare_share,
+    }
 }
 
 /// How far the half-turn twin's angle may lie from exactly half a turn, degrees

@@ -1,5 +1,6 @@
 //! The template: sample points of the annotated view at each pyramid level.
 
+use crate::bare::{Background, Footprint};
 use crate::pyramid::{Features, Plane, Pyramid};
 use crate::{AlignConfig, AlignError};
 use image::{GrayImage, RgbImage};
@@ -11,6 +12,8 @@ use std::path::Path;
 /// the correlation peak is too blunt to separate head from tail.
 const MIN_COARSE_EXTENT_PX: f64 = 12.0;
 const MAX_LEVEL: usize = 5;
+/// The platform without the object, in a template's folder (optional).
+pub const BACKGROUND_FILE: &str = "background.png";
 /// Sample points per level at most for the search and its judgments: more only
 /// cost time there (the finest level's last refinement takes every pixel; see
 /// [`Template::dense_finest`]).
@@ -93,6 +96,10 @@ pub struct Template {
     /// The finest level with every pixel of the object, where `levels` keeps a
     /// sub-grid of it (more than `MAX_POINTS` pixels).
     dense: Option<TemplateLevel>,
+    /// The object's own pixels, for telling where it would lie on bare platform.
+    pub(crate) footprint: Footprint,
+    /// The platform without the object (see [`Template::with_background`]).
+    pub(crate) background: Option<Background>,
 }
 
 /// How high the template's points stand above the reference point, as fractions of
@@ -210,11 +217,14 @@ impl Template {
             interior,
             asymmetric,
             dense,
+            footprint: Footprint::new(mask, (pose.u, pose.v)),
+            background: None,
         })
     }
 
     /// Reads `image.png`, `mask.png` and `label.json` (`{u, v, theta_deg}`) of `dir`,
-    /// the layout of a data set's `annotated/` folder.
+    /// the layout of a data set's `annotated/` folder, and `background.png` (the
+    /// platform without the object, the image's size) where `dir` has one.
     pub fn load(dir: &Path, symmetry_order: u32, cfg: &AlignConfig) -> Result<Self, AlignError> {
         let read = |name: &str| {
             let path = dir.join(name);
@@ -230,8 +240,31 @@ impl Template {
             what: format!("label does not parse as {{u, v, theta_deg}} ({e})"),
         })?;
         let pose = ImagePose::new(label.u, label.v, label.theta_deg);
-        Self::new(&image, &mask, pose, symmetry_order, cfg)
-            .map_err(|what| AlignError::Invalid { path: dir.join("mask.png"), what })
+        let template = Self::new(&image, &mask, pose, symmetry_order, cfg)
+            .map_err(|what| AlignError::Invalid { path: dir.join("mask.png"), what })?;
+        let path = dir.join(BACKGROUND_FILE);
+        if !path.exists() {
+            return Ok(template);
+        }
+        let background = read(BACKGROUND_FILE)?.to_rgb8();
+        template.with_background(&background).map_err(|what| AlignError::Invalid { path, what })
+    }
+
+    /// The template with the platform without the object, as the camera sees it from
+    /// where it sees the object (the annotated image's size): the alignment then also
+    /// tells where a pose would leave part of the object on bare platform
+    /// ([`crate::Alignment::bare_share`]).
+    pub fn with_background(self, background: &RgbImage) -> Result<Self, String> {
+        if background.dimensions() != self.native_size {
+            return Err(format!(
+                "the background is {}x{} but the annotated image is {}x{}",
+                background.width(),
+                background.height(),
+                self.native_size.0,
+                self.native_size.1
+            ));
+        }
+        Ok(Self { background: Some(Background::new(background)), ..self })
     }
 
     /// The template with a parallax model: a point standing h × the camera height

@@ -272,6 +272,7 @@ pub fn eval(
             "twin_margin",
             "position_margin",
             "scale",
+            "bare_share",
             "doubt",
         ])?;
         for (item, est, e) in &report.items {
@@ -293,6 +294,7 @@ pub fn eval(
                 fixed4(est.alignment.and_then(|a| a.twin_margin)),
                 fixed4(est.alignment.and_then(|a| a.position_margin)),
                 fixed4(est.alignment.and_then(|a| a.scale)),
+                fixed4(est.alignment.and_then(|a| a.bare_share)),
                 est.doubt.map(|d| d.as_str().to_owned()).unwrap_or_default(),
             ])?;
         }
@@ -318,12 +320,13 @@ pub fn eval(
 /// metrics of the rest: what a cell that moves only on accepted poses would see.
 fn print_acceptance(report: &EvalReport, accept: &Acceptance) -> std::io::Result<()> {
     let count = |d: Doubt| report.items.iter().filter(|(_, e, _)| e.doubt == Some(d)).count();
-    let (low, unseen, ambiguous, twin, slid) = (
+    let (low, unseen, ambiguous, twin, slid, bare) = (
         count(Doubt::LowScore),
         count(Doubt::AnglePartUnseen),
         count(Doubt::AmbiguousAngle),
         count(Doubt::HalfTurnTwin),
         count(Doubt::AmbiguousPosition),
+        count(Doubt::BarePlatform),
     );
     let accepted: Vec<PoseErrors> =
         report.items.iter().filter(|(_, e, _)| e.doubt.is_none()).map(|(_, _, x)| *x).collect();
@@ -340,10 +343,16 @@ fn print_acceptance(report: &EvalReport, accept: &Acceptance) -> std::io::Result
     } else {
         String::new()
     };
+    // The bare platform's line only where the model has a background to tell it by.
+    let bare = if report.items.iter().any(|(_, e, _)| e.alignment.is_some_and(|a| a.bare_share.is_some())) {
+        format!(", on bare platform > {:.1} %: {bare}", 100.0 * accept.max_bare_share)
+    } else {
+        String::new()
+    };
     write!(
         std::io::stdout(),
         "doubtful: {} of {} (score < {:.2}: {low}{part}, angle margin < {:.3}: {ambiguous}{twin}, \
-         position margin < {:.3}: {slid}; {failures_refused} of them failures)",
+         position margin < {:.3}: {slid}{bare}; {failures_refused} of them failures)",
         report.items.iter().filter(|(_, e, _)| e.doubt.is_some()).count(),
         report.items.len(),
         accept.min_score,

@@ -113,7 +113,7 @@ fn predict_writes_native_csv_and_refuses_non_images() {
     assert!(second.starts_with("doubtful: ") && second.contains(" of 2 (score < 0.45"), "{out}");
     let header = std::fs::read_to_string(&details).unwrap().lines().next().unwrap_or_default().to_owned();
     assert!(
-        header.ends_with(",align_score,angle_margin,part_score,twin_margin,position_margin,scale,doubt"),
+        header.ends_with(",align_score,angle_margin,part_score,twin_margin,position_margin,scale,bare_share,doubt"),
         "{header}"
     );
 

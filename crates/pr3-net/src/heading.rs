@@ -49,7 +49,7 @@ impl HeadingConfig {
     /// Checks the combinations that cannot work.
     pub fn validate(&self) -> Result<(), NetError> {
         let invalid = |what: String| Err(NetError::InvalidConfig(format!("heading stage: {what}")));
-        if self.window < 16 || self.window % 16 != 0 {
+        if self.window < 16 || !self.window.is_multiple_of(16) {
             return invalid(format!("window {} px is not a multiple of 16 (four 2× pools)", self.window));
         }
         if self.bins < 4 {

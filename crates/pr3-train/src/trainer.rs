@@ -11,6 +11,7 @@ use crate::resume;
 use crate::schedule::learning_rate;
 use crate::TrainError;
 use pr3_align::ParallaxFit;
+use pr3_align::BACKGROUND_FILE;
 use pr3_net::checkpoint::{save_checkpoint, Checkpoint, TEMPLATE_DIR, TEMPLATE_FILES};
 use pr3_net::decode::keypoint_geometry;
 use pr3_net::infer::estimate_input_frame;
@@ -294,7 +295,7 @@ fn run(
                 ..Checkpoint::new(net_cfg.clone(), dataset.meta.name.clone(), dataset.native_size())
             };
             let folder = snap.dir.join(format!("epoch{:03}-t{:05}s", epoch + 1, elapsed.as_secs()));
-            write_model_dir(&folder, &checkpoint, &vs, &dataset.root.join("annotated"), |_| {
+            write_model_dir(&folder, &checkpoint, &vs, &dataset.root, |_| {
                 Ok(serde_json::to_string_pretty(&report).expect("report serialises"))
             })?;
             hooks.note(format!("snapshot after epoch {} written to {}", epoch + 1, folder.display()));
@@ -340,7 +341,7 @@ fn run(
         config: cfg.clone(),
     };
     let checkpoint = Checkpoint { align, ..Checkpoint::new(net_cfg, dataset.meta.name.clone(), dataset.native_size()) };
-    write_model_dir(out, &checkpoint, &vs, &dataset.root.join("annotated"), |staged| {
+    write_model_dir(out, &checkpoint, &vs, &dataset.root, |staged| {
         // The heading stage learns from the unlabeled images as the model being
         // written labels them, so it is trained in the staged folder.
         if let Some(h) = &cfg.heading {
@@ -382,7 +383,7 @@ fn write_model_dir(
     out: &Path,
     checkpoint: &Checkpoint,
     vs: &nn::VarStore,
-    annotated: &Path,
+    dataset_root: &Path,
     complete: impl FnOnce(&Path) -> Result<String, TrainError>,
 ) -> Result<(), TrainError> {
     let io = |path: &Path| {
@@ -401,9 +402,14 @@ fn write_model_dir(
         // network's estimate, and the model folder must not depend on the data set.
         let template = staging.join(TEMPLATE_DIR);
         std::fs::create_dir_all(&template).map_err(io(&template))?;
+        let annotated = dataset_root.join("annotated");
         for file in TEMPLATE_FILES {
             std::fs::copy(annotated.join(file), template.join(file)).map_err(io(&annotated.join(file)))?;
         }
+        // The platform without the object, which tells where a pose would leave part
+        // of the object on bare platform (`pr3_align::Alignment::bare_share`).
+        let background = dataset_root.join(BACKGROUND_FILE);
+        std::fs::copy(&background, template.join(BACKGROUND_FILE)).map_err(io(&background))?;
         let metrics = complete(&staging)?;
         std::fs::write(staging.join("metrics.json"), metrics).map_err(io(&staging))?;
         Ok::<_, TrainError>(())

@@ -46,7 +46,14 @@ fn short_training_beats_an_untrained_model() {
     // AMD EPYC VM 4 epochs reached only APE 70 against 96 untrained (8: 31.8).
     let report = pr3_train::train(&dataset, &tiny_config(8), Device::Cpu, &trained_dir, pr3_train::silent()).unwrap();
     assert!(report.last_finetune_loss.is_some(), "fine-tuning ran");
-    for file in ["config.json", "model.safetensors", "metrics.json", "template/image.png", "template/mask.png"] {
+    for file in [
+        "config.json",
+        "model.safetensors",
+        "metrics.json",
+        "template/image.png",
+        "template/mask.png",
+        "template/background.png",
+    ] {
         assert!(trained_dir.join(file).is_file(), "{file} written");
     }
 

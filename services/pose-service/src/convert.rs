@@ -111,6 +111,7 @@ impl From<PoseAnswer> for proto::EstimatePoseResponse {
             twin_margin: alignment.and_then(|a| a.twin_margin),
             position_margin: alignment.and_then(|a| a.position_margin),
             magnification: alignment.and_then(|a| a.scale),
+            bare_share: alignment.and_then(|a| a.bare_share),
         }
     }
 }

@@ -38,9 +38,11 @@ pub fn judge(
     if let Some(doubt) = estimate.doubt {
         let outcome = match doubt {
             Doubt::LowScore => Outcome::NotFound,
-            Doubt::AnglePartUnseen | Doubt::AmbiguousAngle | Doubt::HalfTurnTwin | Doubt::AmbiguousPosition => {
-                Outcome::Ambiguous
-            }
+            Doubt::AnglePartUnseen
+            | Doubt::AmbiguousAngle
+            | Doubt::HalfTurnTwin
+            | Doubt::AmbiguousPosition
+            | Doubt::BarePlatform => Outcome::Ambiguous,
         };
         return (outcome, doubt.explain(&found, accept));
     }
@@ -85,6 +87,7 @@ mod tests {
             twin_margin: None,
             position_margin: None,
             scale: None,
+            bare_share: None,
         };
         Estimate { pose, network: pose, alignment: Some(alignment), doubt: alignment.doubt(&Acceptance::default()) }
     }

@@ -46,6 +46,9 @@ async fn poses_equal_the_estimators_and_outcomes_agree_with_the_doubt() {
         assert_eq!(answer.angle_margin, alignment.angle_margin);
         assert_eq!((answer.twin_margin, answer.position_margin), (alignment.twin_margin, alignment.position_margin));
         assert_eq!(answer.magnification, alignment.scale);
+        // The toy model's template carries its data set's background.
+        assert!(alignment.bare_share.is_some(), "{}", path.display());
+        assert_eq!(answer.bare_share, alignment.bare_share);
         let outcome = Outcome::try_from(answer.outcome).unwrap();
         match expected.doubt {
             None => assert_eq!((outcome, answer.reason.as_str()), (Outcome::Found, "")),
