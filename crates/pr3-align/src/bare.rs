@@ -12,7 +12,6 @@
 //! of the native size and blurred, so that the platform's fine texture and the
 //! camera's small height and tilt changes from image to image do not count.
 
-use image::imageops::{self, FilterType};
 use image::{GrayImage, ImageBuffer, Luma, Rgb, RgbImage};
 use imageproc::distance_transform::Norm;
 use imageproc::filter::gaussian_blur_f32;
@@ -183,12 +182,26 @@ impl Footprint {
     }
 }
 
-/// `image` at the comparison's scale, blurred, as f32 in [0, 1].
+/// `image` at the comparison's scale (each pixel the mean of a `DOWN` × `DOWN`
+/// block; a partial block at the right or bottom edge is left out), blurred, as
+/// f32 in [0, 1]. Block means, not a resampling filter: the blur that follows does
+/// the smoothing, and a filtered resize cost 5-10 ms an image (bench/RESULTS.md).
 fn reduced(image: &RgbImage) -> Rgb32 {
-    let small = imageops::resize(image, image.width() / DOWN, image.height() / DOWN, FilterType::Triangle);
-    let small = Rgb32::from_fn(small.width(), small.height(), |x, y| {
-        let p = small.get_pixel(x, y);
-        Rgb([f32::from(p[0]) / 255.0, f32::from(p[1]) / 255.0, f32::from(p[2]) / 255.0])
+    let (width, height) = (image.width() / DOWN, image.height() / DOWN);
+    let mut sums = vec![[0u32; 3]; (width * height) as usize];
+    for (y, row) in image.rows().enumerate().take((height * DOWN) as usize) {
+        let line = &mut sums[(y / DOWN as usize) * width as usize..][..width as usize];
+        for (x, p) in row.enumerate().take((width * DOWN) as usize) {
+            let sum = &mut line[x / DOWN as usize];
+            for c in 0..3 {
+                sum[c] += u32::from(p[c]);
+            }
+        }
+    }
+    let scale = 1.0 / (255.0 * (DOWN * DOWN) as f32);
+    let small = Rgb32::from_fn(width, height, |x, y| {
+        let sum = sums[(y * width + x) as usize];
+        Rgb(sum.map(|v| v as f32 * scale))
     });
     gaussian_blur_f32(&small, BLUR_SIGMA)
 }

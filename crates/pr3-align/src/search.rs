@@ -127,8 +127,8 @@ pub struct Acceptance {
     /// The largest [`Alignment::bare_share`] accepted. Chosen on the dev objects' val
     /// splits, halfway between the highest share of a correct pose (jenga's 000095,
     /// 0.056: 6.8° off, its far end under a plate) and the lowest of a failure that
-    /// shows any (jenga's 000089, slid 20 px along the block, 0.145); every other
-    /// object's correct poses lie at 0.0074 and under (bench/RESULTS.md).
+    /// shows any (jenga's 000089, slid 20 px along the block, 0.147); every other
+    /// object's correct poses lie at 0.009 and under (bench/RESULTS.md).
     #[serde(default = "default_max_bare_share")]
     pub max_bare_share: f64,
 }
