@@ -94,7 +94,7 @@ pub(crate) struct BareMap {
 /// The object's own pixels, inset from its outline, at the comparison's scale:
 /// offsets from the reference point at the annotated angle; and where the object
 /// is not, to tell the platform around it.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 pub(crate) struct Footprint {
     points: Vec<(f32, f32)>,
     /// The mask at the comparison's scale, a pixel set where any native pixel of it

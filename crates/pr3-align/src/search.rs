@@ -391,20 +391,26 @@ pub struct PreparedImage {
 }
 
 impl PreparedImage {
-    /// `image` prepared for aligning `template` in it.
+    /// `image` prepared for aligning `template` in it and judging the pose found
+    /// ([`align_judged_prepared`]).
     pub fn new(template: &Template, image: &RgbImage) -> Self {
+        Self::build(template, image, true)
+    }
+
+    /// With `judge`, also the bare platform map that only judging reads.
+    fn build(template: &Template, image: &RgbImage, judge: bool) -> Self {
         let built_for = (template.native_size, template.features, template.finest, template.coarsest);
         let native = resized(image, template.native_size);
         let (pyramid, bare) = rayon::join(
             || Pyramid::new(&native, None, template.features, template.finest, template.coarsest),
-            || template.background.as_ref().map(|b| b.compare(&native)),
+            || template.background.as_ref().filter(|_| judge).map(|b| b.compare(&native)),
         );
         Self { own: image.dimensions(), built_for, pyramid, bare }
     }
 }
 
 fn align_with(template: &Template, image: &RgbImage, prior: &ImagePose, cfg: &AlignConfig, judge: bool) -> Alignment {
-    align_prepared(template, &PreparedImage::new(template, image), prior, cfg, judge)
+    align_prepared(template, &PreparedImage::build(template, image, judge), prior, cfg, judge)
 }
 
 fn align_prepared(
