@@ -18,7 +18,9 @@ pub enum NetError {
     #[error("libtorch: {0}")]
     Torch(#[from] tch::TchError),
     /// The model's template (its copy of the annotated view) is missing or bad.
-    #[error("model template: {0}")]
+    /// Its message is the template file's path and what is wrong with it; as the
+    /// source too, a chain printed whole would say it twice.
+    #[error(transparent)]
     Template(#[from] pr3_align::AlignError),
     /// An input the network cannot take (a frame of another size, an empty map).
     #[error("invalid input: {0}")]
