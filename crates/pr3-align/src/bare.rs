@@ -101,6 +101,8 @@ pub(crate) struct Footprint {
     /// is the object's, and the reference point there.
     outline: GrayImage,
     reference: (f64, f64),
+    /// The farthest outline pixel's centre from the reference point, compared pixels.
+    radius: f64,
 }
 
 impl Footprint {
@@ -128,7 +130,13 @@ impl Footprint {
                 .any(|(i, j)| binary.get_pixel(i, j)[0] > 0);
             Luma([if any { 255 } else { 0 }])
         });
-        Self { points, outline, reference: (u / f64::from(DOWN), v / f64::from(DOWN)) }
+        let reference = (u / f64::from(DOWN), v / f64::from(DOWN));
+        let radius = outline
+            .enumerate_pixels()
+            .filter(|(_, _, p)| p[0] > 0)
+            .map(|(x, y, _)| (f64::from(x) + 0.5 - reference.0).hypot(f64::from(y) + 0.5 - reference.1))
+            .fold(0.0, f64::max);
+        Self { points, outline, reference, radius }
     }
 
     /// Whether compared pixel (x, y) lies off the object placed with its reference
@@ -157,11 +165,22 @@ impl Footprint {
     pub(crate) fn bare_share(&self, map: &BareMap, (u, v): (f64, f64), turn_deg: f64, scale: f64) -> Option<f64> {
         let (s, c) = turn_deg.to_radians().sin_cos();
         let (cu, cv) = (u / f64::from(DOWN), v / f64::from(DOWN));
+        // Only the square around the object as placed needs looking at: its border
+        // lies off the object, so a bare region that runs on beyond it has a pixel
+        // off the object inside it (which makes the share cheap enough to weigh every
+        // rival angle with, see `search.rs`).
+        let reach = self.radius * scale + 3.0;
+        let span = |centre: f64, size: u32| {
+            let clamp = |x: f64| x.clamp(0.0, f64::from(size)) as u32;
+            clamp((centre - reach).floor())..clamp((centre + reach).ceil() + 1.0)
+        };
         let mut outside = vec![false; map.count];
-        for (i, &region) in map.regions.iter().enumerate() {
-            let at = (i as u32 % map.width, i as u32 / map.width);
-            if region > 0 && !outside[region as usize] && self.off_object(at, (cu, cv), (s, c), scale) {
-                outside[region as usize] = true;
+        for y in span(cv, map.height) {
+            for x in span(cu, map.width) {
+                let region = map.regions[(y * map.width + x) as usize] as usize;
+                if region > 0 && !outside[region] && self.off_object((x, y), (cu, cv), (s, c), scale) {
+                    outside[region] = true;
+                }
             }
         }
         let (mut seen, mut bare) = (0usize, 0usize);
@@ -311,5 +330,52 @@ mod tests {
         assert!(at(60.0, 200.0, 0.0) > 0.95);
         // Out of view: nothing to tell.
         assert_eq!(footprint.bare_share(&map, (-500.0, -500.0), 0.0, 1.0), None);
+    }
+
+    /// [`Footprint::bare_share`] with every bare region of the whole image looked at
+    /// for a pixel off the object: what the square around the object must agree with.
+    fn bare_share_over_the_whole_image(
+        footprint: &Footprint,
+        map: &BareMap,
+        (u, v): (f64, f64),
+        turn_deg: f64,
+        scale: f64,
+    ) -> Option<f64> {
+        let (s, c) = turn_deg.to_radians().sin_cos();
+        let (cu, cv) = (u / f64::from(DOWN), v / f64::from(DOWN));
+        let mut outside = vec![false; map.count];
+        for (i, &region) in map.regions.iter().enumerate() {
+            let at = (i as u32 % map.width, i as u32 / map.width);
+            outside[region as usize] |= region > 0 && footprint.off_object(at, (cu, cv), (s, c), scale);
+        }
+        let inside = |&(dx, dy): &(f32, f32)| {
+            let (dx, dy) = (f64::from(dx) * scale, f64::from(dy) * scale);
+            let (x, y) = (cu + c * dx + s * dy, cv - s * dx + c * dy);
+            (x >= 0.0 && y >= 0.0 && x < f64::from(map.width) && y < f64::from(map.height))
+                .then(|| outside[map.regions[y as usize * map.width as usize + x as usize] as usize])
+        };
+        let seen: Vec<bool> = footprint.points.iter().filter_map(inside).collect();
+        (!seen.is_empty()).then(|| seen.iter().filter(|&&b| b).count() as f64 / seen.len() as f64)
+    }
+
+    #[test]
+    fn the_square_around_the_object_tells_the_same_share_as_the_whole_image() {
+        let annotated = (150.0, 120.0, 0.0);
+        let footprint = footprint(annotated);
+        let background =
+            Background::new(&RgbImage::from_fn(W, H, |x, y| Rgb(platform(x, y).map(|v| (v * 255.0).round() as u8))));
+        // The plate cuts the platform into regions, some enclosed by the block.
+        let map = background.compare(&scene((160.0, 115.0, 20.0), 0.8, 0.02, 180));
+        for (u, v) in [(160.0, 115.0), (130.0, 130.0), (200.0, 100.0), (20.0, 20.0), (310.0, 230.0)] {
+            for turn in [0.0, 20.0, 33.0, 90.0, 160.0] {
+                for scale in [0.97, 1.0, 1.04] {
+                    assert_eq!(
+                        footprint.bare_share(&map, (u, v), turn, scale),
+                        bare_share_over_the_whole_image(&footprint, &map, (u, v), turn, scale),
+                        "at ({u}, {v}), turned {turn}°, scale {scale}"
+                    );
+                }
+            }
+        }
     }
 }

@@ -131,6 +131,17 @@ pub struct Acceptance {
     /// object's correct poses lie at 0.009 and under (bench/RESULTS.md).
     #[serde(default = "default_max_bare_share")]
     pub max_bare_share: f64,
+    /// What a whole bare share costs a pose in the angle margin: the margin compares
+    /// the pose's score less this × its bare share with each rival angle's score
+    /// less this × the rival's (see `Doubt::AmbiguousAngle`; 0: the scores alone). A
+    /// pose turned onto an occluder's straight edge can outscore the true angle,
+    /// but leaves a corner of the object on bare platform, too little of it for
+    /// `max_bare_share`. Chosen on the dev objects' val splits: half the weight
+    /// (7.7) at which the first correct pose of any of them would fall under
+    /// `min_angle_margin` (the duck's 000008, 9.0° off, already doubtful by its
+    /// score); jenga's 000095 (6.8° off, 5.6 % bare) would at 11.5 (bench/RESULTS.md).
+    #[serde(default = "default_bare_weight")]
+    pub bare_weight: f64,
 }
 
 fn default_min_part_score() -> f64 {
@@ -149,6 +160,10 @@ fn default_max_bare_share() -> f64 {
     0.1
 }
 
+fn default_bare_weight() -> f64 {
+    3.8
+}
+
 impl Default for Acceptance {
     fn default() -> Self {
         Self {
@@ -158,6 +173,7 @@ impl Default for Acceptance {
             min_twin_margin: default_min_twin_margin(),
             min_position_margin: default_min_position_margin(),
             max_bare_share: default_max_bare_share(),
+            bare_weight: default_bare_weight(),
         }
     }
 }
@@ -210,12 +226,20 @@ impl Doubt {
                 found.part_score.unwrap_or_default(),
                 accept.min_part_score
             ),
-            Self::AmbiguousAngle => format!(
-                "doubtful angle: its score is {:+.3} against the best angle {MARGIN_TURN_DEG}° or more away (at least {:+.3} accepted); \
-                 the image hardly tells this angle from another",
-                found.angle_margin.unwrap_or_default(),
-                accept.min_angle_margin
-            ),
+            Self::AmbiguousAngle => {
+                // Say so where the bare platform weighed in (not for a part-decided angle).
+                let weighed = if found.bare_share.is_some() && found.part_score.is_none() && accept.bare_weight > 0.0 {
+                    format!(", each less {} × its share on bare platform", accept.bare_weight)
+                } else {
+                    String::new()
+                };
+                format!(
+                    "doubtful angle: its score is {:+.3} against the best angle {MARGIN_TURN_DEG}° or more away{weighed} \
+                     (at least {:+.3} accepted); the image hardly tells this angle from another",
+                    found.angle_margin.unwrap_or_default(),
+                    accept.min_angle_margin
+                )
+            }
             Self::HalfTurnTwin => format!(
                 "doubtful angle: the object turned a half turn, placed where that fits best, scores {:+.3} against it \
                  (at least {:+.3} accepted); head and tail are not told apart",
@@ -287,7 +311,9 @@ pub struct Alignment {
     /// `score` less the best score at the same position with the template turned at
     /// least `MARGIN_TURN_DEG` away: how clearly the image tells this angle from every
     /// other one (near 0 or below: it hardly does, as for a mug whose handle is hidden).
-    /// Measured by [`align_judged`] only; [`align`] leaves it `None`.
+    /// Where the image has a bare platform map, each score less
+    /// `Acceptance::bare_weight` × that angle's bare share. Measured by
+    /// [`align_judged`] only; [`align`] leaves it `None`.
     pub angle_margin: Option<f64>,
     /// `score` less the best score of the template turned a half turn (±15°) with
     /// its position searched anew within the object's radius: how clearly the image
@@ -462,7 +488,12 @@ fn align_prepared(
         }
         None => {
             let (margin, twin) = rayon::join(
-                || judge.then(|| f64::from(best.score - best_rival(template, plane, &best))),
+                || {
+                    judge.then(|| {
+                        let cost = |theta: f64| bare_cost(template, image, cfg, &Candidate { theta, ..best });
+                        f64::from(best.score - cost(best.theta) - best_rival(template, plane, &best, cost))
+                    })
+                },
                 || {
                     (judge && template.symmetry_order % 2 == 1)
                         .then(|| f64::from(best.score - half_turn_twin(template, pyramid, &best, cfg)))
@@ -530,7 +561,21 @@ fn half_turn_twin(template: &Template, pyramid: &Pyramid, best: &Candidate, cfg:
 /// margins, the same failures under the acceptance's 0.02, for 3.5 ms more per
 /// image), then the best refined by parabola, since a sample can lie up to half a
 /// step from a narrow rival peak (a long, thin object's) that falls off steeply.
-fn best_rival(template: &Template, plane: &Plane, best: &Candidate) -> f32 {
+/// What a pose (finest-level coordinates) loses in the angle margin for the object,
+/// as placed, lying on bare platform: `Acceptance::bare_weight` × its bare share
+/// (unmagnified); 0 without a bare platform map.
+fn bare_cost(template: &Template, image: &PreparedImage, cfg: &AlignConfig, pose: &Candidate) -> f32 {
+    let level_px = f64::from(1u32 << template.finest);
+    let share = image.bare.as_ref().filter(|_| cfg.accept.bare_weight > 0.0).and_then(|map| {
+        let at = (pose.u * level_px, pose.v * level_px);
+        template.footprint.bare_share(map, at, pose.theta - template.pose.theta_deg, 1.0)
+    });
+    (cfg.accept.bare_weight * share.unwrap_or(0.0)) as f32
+}
+
+/// The best score, less `cost`, of the template at `best`'s position turned a
+/// failure's angle or more away from it.
+fn best_rival(template: &Template, plane: &Plane, best: &Candidate, cost: impl Fn(f64) -> f32 + Sync) -> f32 {
     let k = template.finest;
     let level = template.level(k);
     let parallax = template.parallax_at(k, best.u, best.v);
@@ -540,7 +585,7 @@ fn best_rival(template: &Template, plane: &Plane, best: &Candidate) -> f32 {
     // Only angles a failure's distance away or farther are rivals.
     let score = |theta: f64| {
         if angle_error_deg(theta, best.theta, template.symmetry_order) >= MARGIN_TURN_DEG {
-            score_continuous(level, plane, best.u, best.v, theta - template.pose.theta_deg, &parallax)
+            score_continuous(level, plane, best.u, best.v, theta - template.pose.theta_deg, &parallax) - cost(theta)
         } else {
             -1.0
         }

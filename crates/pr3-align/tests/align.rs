@@ -688,3 +688,36 @@ fn a_large_object_is_searched_on_a_sub_grid_and_refined_last_on_every_pixel() {
     // An object within the budget is searched on all its pixels and has no second copy.
     assert!(template().dense_finest().is_none());
 }
+
+#[test]
+fn rival_angles_pay_in_the_angle_margin_for_the_bare_platform_they_leave_the_object_on() {
+    use pr3_align::{align_judged, Acceptance};
+    let cfg = AlignConfig::default();
+    // About a jenga block's size in the dev data (200 × 66 px): turned 10° about its
+    // centre, its ends move 17 px sideways.
+    let long_block = |pose: ImagePose| {
+        paint_object(pose, |a, b, _| {
+            let across = b.abs() / 33.0;
+            (a.abs() <= 100.0 && b.abs() <= 33.0).then_some([200.0 - 40.0 * across, 150.0 - 30.0 * across, 90.0])
+        })
+    };
+    let annotated = ImagePose::new(160.0, 120.0, 20.0);
+    let (image, mask) = long_block(annotated);
+    let platform = RgbImage::from_pixel(W, H, Rgb([90, 100, 120]));
+    let template = Template::new(&image, &mask, annotated, 2, &cfg).unwrap().with_background(&platform).unwrap();
+    let truth = ImagePose::new(165.0, 125.0, 110.0);
+    let (image, _) = long_block(truth);
+    let weighed = |bare_weight: f64| {
+        let cfg = AlignConfig { accept: Acceptance { bare_weight, ..cfg.accept }, ..cfg };
+        align_judged(&template, &image, &truth, &cfg)
+    };
+    let (plain, weighted) = (weighed(0.0), weighed(4.0));
+    // The pose itself lies on the block: the same pose, the same share (none).
+    assert_eq!((plain.pose, plain.bare_share), (weighted.pose, weighted.bare_share));
+    assert_eq!(weighted.bare_share, Some(0.0));
+    // Turned 10° or more about its centre, the block's corners reach onto the
+    // platform, if mostly within the blur's reach: about 1 % of it bare at 10°.
+    let (plain_margin, weighted_margin) = (plain.angle_margin.unwrap(), weighted.angle_margin.unwrap());
+    assert!(weighted_margin > plain_margin + 0.02, "margin {plain_margin} unweighted, {weighted_margin} weighted");
+    assert_eq!(weighted.doubt(&cfg.accept), None);
+}
