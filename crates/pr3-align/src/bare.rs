@@ -299,6 +299,11 @@ mod tests {
         })
     }
 
+    /// The platform alone, as a data set's `background.png` shows it.
+    fn platform_background() -> Background {
+        Background::new(&RgbImage::from_fn(W, H, |x, y| Rgb(platform(x, y).map(|v| (v * 255.0).round() as u8))))
+    }
+
     fn footprint(pose: (f64, f64, f64)) -> Footprint {
         let mask = GrayImage::from_fn(W, H, |x, y| Luma([if on_block(x, y, pose) { 255 } else { 0 }]));
         Footprint::new(&mask, (pose.0, pose.1))
@@ -306,10 +311,8 @@ mod tests {
 
     #[test]
     fn a_block_half_under_a_plate_lies_on_no_bare_platform_but_slid_off_it_does() {
-        let annotated = (150.0, 120.0, 0.0);
-        let footprint = footprint(annotated);
-        let background =
-            Background::new(&RgbImage::from_fn(W, H, |x, y| Rgb(platform(x, y).map(|v| (v * 255.0).round() as u8))));
+        let footprint = footprint((150.0, 120.0, 0.0));
+        let background = platform_background();
         // Another light, the block turned 20° and its right end under the plate. Its
         // stamp looks like the platform but is enclosed by the block: not bare.
         let truth = (160.0, 115.0, 20.0);
@@ -360,10 +363,8 @@ mod tests {
 
     #[test]
     fn the_square_around_the_object_tells_the_same_share_as_the_whole_image() {
-        let annotated = (150.0, 120.0, 0.0);
-        let footprint = footprint(annotated);
-        let background =
-            Background::new(&RgbImage::from_fn(W, H, |x, y| Rgb(platform(x, y).map(|v| (v * 255.0).round() as u8))));
+        let footprint = footprint((150.0, 120.0, 0.0));
+        let background = platform_background();
         // The plate cuts the platform into regions, some enclosed by the block.
         let map = background.compare(&scene((160.0, 115.0, 20.0), 0.8, 0.02, 180));
         for (u, v) in [(160.0, 115.0), (130.0, 130.0), (200.0, 100.0), (20.0, 20.0), (310.0, 230.0)] {
