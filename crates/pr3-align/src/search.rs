@@ -70,9 +70,11 @@ pub struct AlignConfig {
     /// `scale.rs`). The score the acceptance judges stays the unmagnified one's.
     #[serde(default = "default_refine_scale")]
     pub refine_scale: bool,
-    /// When the best pose in the window scores below this, the whole image is
-    /// searched as well and the better result kept: the network then most likely
-    /// looked at something else (a distractor, a shadow). `None`: the window only.
+    /// When the best pose in the window scores below this (or, where it is judged,
+    /// lies on bare platform beyond `Acceptance::max_bare_share`), the whole image
+    /// is searched as well and the better scoring result kept: the network then most
+    /// likely looked at something else (a distractor, a shadow). `None`: the window
+    /// only.
     #[serde(default = "default_global_below")]
     pub global_below: Option<f64>,
     /// The template's parallax (see `Template::with_parallax`), learnt from the
@@ -457,7 +459,17 @@ fn align_prepared(
     let prior = prior.rescaled(own, native);
     let pyramid = &image.pyramid;
     let mut best = search(template, pyramid, &prior, cfg);
-    if cfg.global_below.is_some_and(|threshold| f64::from(best.score) < threshold) {
+    // The window's best is taken on its face unless it scores low or, where the pose
+    // is judged, leaves the object on bare platform: a wrong place that shares the
+    // edges of an occluder (jenga's test 000022: 0.465 and 13 % bare in the window,
+    // the true pose 0.732 beside it, lost at the coarsest level; bench/RESULTS.md).
+    let doubtful_on_its_face = |c: &Candidate| {
+        cfg.global_below.is_some_and(|threshold| {
+            f64::from(c.score) < threshold
+                || (judge && bare_share_of(template, image, c).is_some_and(|b| b > cfg.accept.max_bare_share))
+        })
+    };
+    if doubtful_on_its_face(&best) {
         // The whole image holds many more look-alikes than the window (occluder
         // edges, shadows, distractors), and an object hidden enough to fail the
         // window ranks lower at the coarsest level: three times the candidates (of
@@ -565,12 +577,18 @@ fn half_turn_twin(template: &Template, pyramid: &Pyramid, best: &Candidate, cfg:
 /// as placed, lying on bare platform: `Acceptance::bare_weight` × its bare share
 /// (unmagnified); 0 without a bare platform map.
 fn bare_cost(template: &Template, image: &PreparedImage, cfg: &AlignConfig, pose: &Candidate) -> f32 {
+    let share = (cfg.accept.bare_weight > 0.0).then(|| bare_share_of(template, image, pose)).flatten();
+    (cfg.accept.bare_weight * share.unwrap_or(0.0)) as f32
+}
+
+/// The bare share of a pose (finest-level coordinates, unmagnified); `None` without
+/// a bare platform map or with the object out of view.
+fn bare_share_of(template: &Template, image: &PreparedImage, pose: &Candidate) -> Option<f64> {
     let level_px = f64::from(1u32 << template.finest);
-    let share = image.bare.as_ref().filter(|_| cfg.accept.bare_weight > 0.0).and_then(|map| {
+    image.bare.as_ref().and_then(|map| {
         let at = (pose.u * level_px, pose.v * level_px);
         template.footprint.bare_share(map, at, pose.theta - template.pose.theta_deg, 1.0)
-    });
-    (cfg.accept.bare_weight * share.unwrap_or(0.0)) as f32
+    })
 }
 
 /// The best score, less `cost`, of the template at `best`'s position turned a
