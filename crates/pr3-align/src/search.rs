@@ -230,14 +230,17 @@ impl Doubt {
             ),
             Self::AmbiguousAngle => {
                 // Say so where the bare platform weighed in (not for a part-decided angle).
-                let weighed = if found.bare_share.is_some() && found.part_score.is_none() && accept.bare_weight > 0.0 {
-                    format!(", each less {} × its share on bare platform", accept.bare_weight)
-                } else {
-                    String::new()
+                let weighed = match found.bare_share.filter(|_| found.part_score.is_none() && accept.bare_weight > 0.0) {
+                    Some(share) => format!(
+                        ", each counted less {} × its share on bare platform ({:.1} % for this angle)",
+                        accept.bare_weight,
+                        100.0 * share
+                    ),
+                    None => String::new(),
                 };
                 format!(
-                    "doubtful angle: its score is {:+.3} against the best angle {MARGIN_TURN_DEG}° or more away{weighed} \
-                     (at least {:+.3} accepted); the image hardly tells this angle from another",
+                    "doubtful angle: its score is {:+.3} against the best angle {MARGIN_TURN_DEG}° or more away \
+                     (at least {:+.3} accepted){weighed}; the image hardly tells this angle from another",
                     found.angle_margin.unwrap_or_default(),
                     accept.min_angle_margin
                 )
