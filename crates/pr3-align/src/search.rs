@@ -570,12 +570,6 @@ fn half_turn_twin(template: &Template, pyramid: &Pyramid, best: &Candidate, cfg:
     search(template, pyramid, &prior, &twin).score
 }
 
-/// The best score at `best`'s position over the angles of the symmetry period at
-/// least `MARGIN_TURN_DEG` from its own, without refining position: swept in steps
-/// of four times the finest level's angle step (twice as fine gave nearly the same
-/// margins, the same failures under the acceptance's 0.02, for 3.5 ms more per
-/// image), then the best refined by parabola, since a sample can lie up to half a
-/// step from a narrow rival peak (a long, thin object's) that falls off steeply.
 /// What a pose (finest-level coordinates) loses in the angle margin for the object,
 /// as placed, lying on bare platform: `Acceptance::bare_weight` × its bare share
 /// (unmagnified); 0 without a bare platform map.
@@ -594,8 +588,13 @@ fn bare_share_of(template: &Template, image: &PreparedImage, pose: &Candidate) -
     })
 }
 
-/// The best score, less `cost`, of the template at `best`'s position turned a
-/// failure's angle or more away from it.
+/// The best score, each less `cost` at its angle, at `best`'s position over the
+/// angles of the symmetry period at least `MARGIN_TURN_DEG` from its own, without
+/// refining position: swept in steps of four times the finest level's angle step
+/// (twice as fine gave nearly the same margins, the same failures under the
+/// acceptance's 0.02, for 3.5 ms more per image), then the best refined by parabola,
+/// since a sample can lie up to half a step from a narrow rival peak (a long, thin
+/// object's) that falls off steeply.
 fn best_rival(template: &Template, plane: &Plane, best: &Candidate, cost: impl Fn(f64) -> f32 + Sync) -> f32 {
     let k = template.finest;
     let level = template.level(k);
