@@ -205,6 +205,8 @@ impl Footprint {
 /// block; a partial block at the right or bottom edge is left out), blurred, as
 /// f32 in [0, 1]. Block means, not a resampling filter: the blur that follows does
 /// the smoothing, and a filtered resize cost 5-10 ms an image (bench/RESULTS.md).
+/// Not `imageops::thumbnail`, the library's block means: it rounds each mean to the
+/// pixel type (u8 here), and on f32 pixels adds half the block's count before dividing.
 fn reduced(image: &RgbImage) -> Rgb32 {
     let (width, height) = (image.width() / DOWN, image.height() / DOWN);
     let mut sums = vec![[0u32; 3]; (width * height) as usize];

@@ -464,15 +464,12 @@ fn align_prepared(
     let mut best = search(template, pyramid, &prior, cfg);
     // The window's best is taken on its face unless it scores low or, where the pose
     // is judged, leaves the object on bare platform: a wrong place that shares the
-    // edges of an occluder (jenga's test 000022: 0.465 and 13 % bare in the window,
-    // the true pose 0.732 beside it, lost at the coarsest level; bench/RESULTS.md).
-    let doubtful_on_its_face = |c: &Candidate| {
-        cfg.global_below.is_some_and(|threshold| {
-            f64::from(c.score) < threshold
-                || (judge && bare_share_of(template, image, c).is_some_and(|b| b > cfg.accept.max_bare_share))
-        })
-    };
-    if doubtful_on_its_face(&best) {
+    // edges of an occluder, the true pose lost at the coarsest level. (On the dev
+    // val and unlabeled images this moves no pose; it was written for a test image,
+    // so bench/RESULTS.md counts what it mends there as no measurement.)
+    let on_bare_platform =
+        || judge && bare_share_of(template, image, &best, 1.0).is_some_and(|b| b > cfg.accept.max_bare_share);
+    if cfg.global_below.is_some_and(|threshold| f64::from(best.score) < threshold || on_bare_platform()) {
         // The whole image holds many more look-alikes than the window (occluder
         // edges, shadows, distractors), and an object hidden enough to fail the
         // window ranks lower at the coarsest level: three times the candidates (of
@@ -533,10 +530,7 @@ fn align_prepared(
         (best, None)
     };
     let pose = ImagePose::new(found.u * level_px, found.v * level_px, found.theta).rescaled(native, own);
-    let bare_share = image.bare.as_ref().filter(|_| judge).and_then(|map| {
-        let (u, v) = (found.u * level_px, found.v * level_px);
-        template.footprint.bare_share(map, (u, v), found.theta - template.pose.theta_deg, scale.unwrap_or(1.0))
-    });
+    let bare_share = judge.then(|| bare_share_of(template, image, &found, scale.unwrap_or(1.0))).flatten();
     Alignment {
         pose,
         score: f64::from(best.score),
@@ -574,17 +568,17 @@ fn half_turn_twin(template: &Template, pyramid: &Pyramid, best: &Candidate, cfg:
 /// as placed, lying on bare platform: `Acceptance::bare_weight` × its bare share
 /// (unmagnified); 0 without a bare platform map.
 fn bare_cost(template: &Template, image: &PreparedImage, cfg: &AlignConfig, pose: &Candidate) -> f32 {
-    let share = (cfg.accept.bare_weight > 0.0).then(|| bare_share_of(template, image, pose)).flatten();
+    let share = (cfg.accept.bare_weight > 0.0).then(|| bare_share_of(template, image, pose, 1.0)).flatten();
     (cfg.accept.bare_weight * share.unwrap_or(0.0)) as f32
 }
 
-/// The bare share of a pose (finest-level coordinates, unmagnified); `None` without
-/// a bare platform map or with the object out of view.
-fn bare_share_of(template: &Template, image: &PreparedImage, pose: &Candidate) -> Option<f64> {
+/// The bare share of a pose (finest-level coordinates), the view magnified by
+/// `scale`; `None` without a bare platform map or with the object out of view.
+fn bare_share_of(template: &Template, image: &PreparedImage, pose: &Candidate, scale: f64) -> Option<f64> {
     let level_px = f64::from(1u32 << template.finest);
     image.bare.as_ref().and_then(|map| {
         let at = (pose.u * level_px, pose.v * level_px);
-        template.footprint.bare_share(map, at, pose.theta - template.pose.theta_deg, 1.0)
+        template.footprint.bare_share(map, at, pose.theta - template.pose.theta_deg, scale)
     })
 }
 
