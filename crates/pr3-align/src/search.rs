@@ -123,7 +123,9 @@ pub struct Acceptance {
     /// block with an end under a bar, or a bar's straight edges taken for the
     /// block's). Chosen on the dev objects' val splits: jenga's two slid poses that
     /// the score does not flag lie at −0.018 and 0.008, its correct poses at 0.039
-    /// and up (bench/RESULTS.md).
+    /// and up (bench/RESULTS.md); since the slide weighs the bare platform (session
+    /// 30), jenga's correct ones lie at 0.094 and up, its two poses on a bar's edges
+    /// at 0.002 and 0.013.
     #[serde(default = "default_min_position_margin")]
     pub min_position_margin: f64,
     /// The largest [`Alignment::bare_share`] accepted. Chosen on the dev objects' val
@@ -133,15 +135,20 @@ pub struct Acceptance {
     /// object's correct poses lie at 0.009 and under (bench/RESULTS.md).
     #[serde(default = "default_max_bare_share")]
     pub max_bare_share: f64,
-    /// What a whole bare share costs a pose in the angle margin: the margin compares
-    /// the pose's score less this × its bare share with each rival angle's score
-    /// less this × the rival's (see `Doubt::AmbiguousAngle`; 0: the scores alone). A
-    /// pose turned onto an occluder's straight edge can outscore the true angle,
-    /// but leaves a corner of the object on bare platform, too little of it for
-    /// `max_bare_share`. Chosen on the dev objects' val splits: half the weight
-    /// (7.7) at which the first correct pose of any of them would fall under
-    /// `min_angle_margin` (the duck's 000008, 9.0° off, already doubtful by its
-    /// score); jenga's 000095 (6.8° off, 5.6 % bare) would at 11.5 (bench/RESULTS.md).
+    /// What a whole bare share costs a pose against its rivals: the angle margin
+    /// compares the pose's score less this × its bare share with each rival angle's
+    /// score less this × the rival's (see `Doubt::AmbiguousAngle`), and the slide
+    /// along the object chooses, and measures the position margin, the same way
+    /// (0: the scores alone). A pose turned onto an occluder's straight edge can
+    /// outscore the true angle, but leaves a corner of the object on bare platform,
+    /// too little of it for `max_bare_share`; a block slid out from under a plate,
+    /// an end on the felt, can outscore the true pose, whose end the plate's colours
+    /// cost more than the felt does. Chosen on the dev objects' val splits for the
+    /// angle margin: half the weight (7.7) at which the first correct pose of any
+    /// of them would fall under `min_angle_margin` (the duck's 000008, 9.0° off,
+    /// already doubtful by its score); jenga's 000095 (6.8° off, 5.6 % bare) would at
+    /// 11.5. The same weight in the slide mends jenga's val 000089 (slid 20 px) and
+    /// moves no other val pose of the five (bench/RESULTS.md, session 30).
     #[serde(default = "default_bare_weight")]
     pub bare_weight: f64,
 }
@@ -332,9 +339,10 @@ pub struct Alignment {
     pub part_score: Option<f64>,
     /// `score` less the best score of the template at the same angle slid, along the
     /// direction in which the score falls slowest, as far as a failure's distance
-    /// (the success threshold) or farther, up to the object's radius: how clearly the
-    /// image tells this position from one slid along the object (a block whose end
-    /// is hidden). Measured by [`align_judged`].
+    /// (the success threshold) or farther, up to the object's radius, each less
+    /// `Acceptance::bare_weight` × its bare share where the template has a
+    /// background: how clearly the image tells this position from one slid along
+    /// the object (a block whose end is hidden). Measured by [`align_judged`].
     pub position_margin: Option<f64>,
     /// The view's magnification relative to the annotated one's, as the last
     /// refinement found it; `None` without `AlignConfig::refine_scale` (not measured).
@@ -488,9 +496,14 @@ fn align_prepared(
     let level_px = f64::from(1u32 << template.finest);
     // A rival must stand where it would be a failure, were it the truth.
     let slide_min_px = SUCCESS_THRESHOLD * f64::from(native.0) / f64::from(METRIC_SCALE.0);
+    // Slid along the object, a pose counts less what it leaves on bare platform, as
+    // the angle margin's rivals do: a slid pose with an end out on the felt can
+    // outscore the true one whose end is under a plate, whose colours cost more than
+    // the felt does (an image not judged has no bare platform map: no cost).
+    let bare = |c: &Candidate| bare_cost(template, image, cfg, c);
     let slid_from = best;
-    let slid = slide(template, pyramid, &slid_from, slide_min_px);
-    let best = take_if_better(template, plane, &best, &slid);
+    let slid = slide(template, pyramid, &slid_from, slide_min_px, bare);
+    let best = take_if_better(template, plane, &best, &slid, bare);
     let (best, angle_margin, part_score, twin_margin) = match template.asymmetric().filter(|_| cfg.angle_from_asymmetry)
     {
         Some(part) => {
@@ -517,7 +530,7 @@ fn align_prepared(
     // The slide's margin holds where neither it nor the angle moved the pose.
     let unmoved = (best.u, best.v, best.theta) == (slid_from.u, slid_from.v, slid_from.theta);
     let position_margin = judge.then(|| {
-        let slid = if unmoved { slid } else { slide(template, pyramid, &best, slide_min_px) };
+        let slid = if unmoved { slid } else { slide(template, pyramid, &best, slide_min_px, bare) };
         f64::from(slid.margin())
     });
     // The pose from the magnified template; the score, which the acceptance and the

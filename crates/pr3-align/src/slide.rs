@@ -8,6 +8,9 @@
 //! per level, does not walk it back. So the found pose is compared with every pose
 //! slid along that direction: a better one is taken, and how much better the pose
 //! is than the best of them is its position margin (see `Doubt::AmbiguousPosition`).
+//! Where the image is judged against the bare platform, each pose counts less what
+//! it leaves on the felt: a slid pose with an end out on bare platform can outscore
+//! the true one whose end is under a plate, but nothing could hide that end there.
 
 use crate::pyramid::{Plane, Pyramid};
 use crate::score::score_continuous;
@@ -25,19 +28,31 @@ pub(crate) struct Slide {
     pub(crate) rival: Candidate,
     /// `best`'s own score on the scan level.
     pub(crate) own_score: f32,
+    /// What the cost took off each: `best`'s and the rival's.
+    own_cost: f32,
+    rival_cost: f32,
 }
 
 impl Slide {
+    /// `best`'s score less its cost, less the rival's score less its cost.
     pub(crate) fn margin(&self) -> f32 {
-        self.own_score - self.rival.score
+        (self.own_score - self.own_cost) - (self.rival.score - self.rival_cost)
     }
 }
 
 /// The best pose at `best`'s angle slid `min_native_px` or more, as far as the
 /// template's radius, either way along the direction in which the score falls
 /// slowest from `best`, in steps of one pixel of the level above the finest (a
-/// quarter of the cost of the finest, whose detail the comparison does not need).
-pub(crate) fn slide(template: &Template, pyramid: &Pyramid, best: &Candidate, min_native_px: f64) -> Slide {
+/// quarter of the cost of the finest, whose detail the comparison does not need);
+/// best by its score less `cost` (of a pose in finest-level coordinates: what the
+/// bare platform under it says against it, see `search.rs`).
+pub(crate) fn slide(
+    template: &Template,
+    pyramid: &Pyramid,
+    best: &Candidate,
+    min_native_px: f64,
+    cost: impl Fn(&Candidate) -> f32,
+) -> Slide {
     let k = (template.finest + 1).min(template.coarsest);
     let level = template.level(k);
     let plane = pyramid.level(k);
@@ -49,29 +64,36 @@ pub(crate) fn slide(template: &Template, pyramid: &Pyramid, best: &Candidate, mi
     let own_score = score(u0, v0);
     let (dx, dy) = flattest_direction(u0, v0, own_score, score);
     let reach = f64::from(level.radius);
-    let mut rival = Candidate { score: f32::MIN, ..*best };
+    let (mut rival, mut rival_cost) = (Candidate { score: f32::MIN, ..*best }, 0.0);
     for sign in [-1.0, 1.0] {
         let mut d = min_native_px * 0.5f64.powi(k as i32);
         while d <= reach {
             let (u, v) = (u0 + sign * d * dx, v0 + sign * d * dy);
-            let s = score(u, v);
-            if s > rival.score {
-                rival = Candidate { u: u / down, v: v / down, theta: best.theta, score: s };
+            let slid = Candidate { u: u / down, v: v / down, theta: best.theta, score: score(u, v) };
+            let c = cost(&slid);
+            if slid.score - c > rival.score - rival_cost {
+                (rival, rival_cost) = (slid, c);
             }
             d += 1.0;
         }
     }
-    Slide { rival, own_score }
+    Slide { rival, own_score, own_cost: cost(best), rival_cost }
 }
 
 /// `best` moved to the slide's rival and refined there, on the finest level, when
-/// the rival scores higher there too; else `best`.
-pub(crate) fn take_if_better(template: &Template, plane: &Plane, best: &Candidate, slide: &Slide) -> Candidate {
+/// the rival scores higher there too, each less its `cost`; else `best`.
+pub(crate) fn take_if_better(
+    template: &Template,
+    plane: &Plane,
+    best: &Candidate,
+    slide: &Slide,
+    cost: impl Fn(&Candidate) -> f32,
+) -> Candidate {
     if slide.margin() >= 0.0 {
         return *best;
     }
     let moved = refine_continuous(template, plane, template.finest, &slide.rival);
-    if moved.score > best.score {
+    if moved.score - cost(&moved) > best.score - cost(best) {
         moved
     } else {
         *best

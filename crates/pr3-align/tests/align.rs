@@ -723,6 +723,48 @@ fn rival_angles_pay_in_the_angle_margin_for_the_bare_platform_they_leave_the_obj
 }
 
 #[test]
+fn a_block_slid_out_from_under_a_plate_onto_bare_platform_is_taken_back() {
+    use pr3_align::{align_judged, Acceptance};
+    let cfg = AlignConfig::default();
+    let wood = |a: f64, b: f64| {
+        let across = b.abs() / 33.0;
+        (a.abs() <= 100.0 && b.abs() <= 33.0).then_some([200.0 - 40.0 * across, 150.0 - 30.0 * across, 90.0])
+    };
+    let annotated = ImagePose::new(160.0, 120.0, 20.0);
+    let (image, mask) = paint_object(annotated, |a, b, _| wood(a, b));
+    let platform = RgbImage::from_pixel(W, H, Rgb([90, 100, 120]));
+    let template = Template::new(&image, &mask, annotated, 2, &cfg).unwrap().with_background(&platform).unwrap();
+    // The block's lower 80 px under a plate in the wood's negative (its colours
+    // and its shading across the block inverted), which costs the template more
+    // than bare platform does.
+    let truth = ImagePose::new(165.0, 125.0, 110.0);
+    let (image, _) = paint_object(truth, |a, b, _| {
+        let plate = a < -20.0 && a > -130.0 && b.abs() <= 60.0;
+        if plate {
+            Some(wood(0.0, b).unwrap_or([90.0, 100.0, 120.0]).map(|v| 255.0 - v))
+        } else {
+            wood(a, b)
+        }
+    });
+    // The window's best slid 30 px out from under the plate, its far end on the
+    // platform.
+    let (s, c) = truth.theta_deg.to_radians().sin_cos();
+    let prior = ImagePose::new(truth.u + 30.0 * c, truth.v - 30.0 * s, truth.theta_deg);
+    let narrow = AlignConfig { search_radius_px: 6.0, global_below: None, ..cfg };
+    let weighed = |bare_weight: f64| {
+        let cfg = AlignConfig { accept: Acceptance { bare_weight, ..cfg.accept }, ..narrow };
+        align_judged(&template, &image, &prior, &cfg)
+    };
+    let off = |p: &ImagePose| (p.u - truth.u).hypot(p.v - truth.v);
+    let (plain, weighted) = (weighed(0.0), weighed(cfg.accept.bare_weight));
+    assert!(off(&plain.pose) > 20.0, "by the score alone the slid pose stays: {plain:?}");
+    assert!(plain.bare_share.is_some_and(|b| b > 0.05), "{plain:?}");
+    assert!(off(&weighted.pose) < 1.0, "{weighted:?}");
+    assert_eq!(weighted.bare_share, Some(0.0));
+    assert_eq!(weighted.doubt(&cfg.accept), None, "{weighted:?}");
+}
+
+#[test]
 fn a_window_best_off_the_object_on_bare_platform_gets_the_whole_image_searched() {
     use pr3_align::align_judged;
     let annotated = ImagePose::new(160.0, 120.0, 0.0);
