@@ -70,8 +70,7 @@ pub struct AlignConfig {
     /// `scale.rs`). The score the acceptance judges stays the unmagnified one's.
     #[serde(default = "default_refine_scale")]
     pub refine_scale: bool,
-    /// When the best pose in the window scores below this (or, where it is judged,
-    /// lies on bare platform beyond `Acceptance::max_bare_share`), the whole image
+    /// When the best pose in the window scores below this, the whole image
     /// is searched as well and the better scoring result kept: the network then most
     /// likely looked at something else (a distractor, a shadow). `None`: the window
     /// only.
@@ -470,14 +469,7 @@ fn align_prepared(
     let prior = prior.rescaled(own, native);
     let pyramid = &image.pyramid;
     let mut best = search(template, pyramid, &prior, cfg);
-    // The window's best is taken on its face unless it scores low or, where the pose
-    // is judged, leaves the object on bare platform: a wrong place that shares the
-    // edges of an occluder, the true pose lost at the coarsest level. (On the dev
-    // val and unlabeled images this moves no pose; it was written for a test image,
-    // so bench/RESULTS.md counts what it mends there as no measurement.)
-    let on_bare_platform =
-        || judge && bare_share_of(template, image, &best, 1.0).is_some_and(|b| b > cfg.accept.max_bare_share);
-    if cfg.global_below.is_some_and(|threshold| f64::from(best.score) < threshold || on_bare_platform()) {
+    if cfg.global_below.is_some_and(|threshold| f64::from(best.score) < threshold) {
         // The whole image holds many more look-alikes than the window (occluder
         // edges, shadows, distractors), and an object hidden enough to fail the
         // window ranks lower at the coarsest level: three times the candidates (of
@@ -515,7 +507,7 @@ fn align_prepared(
             let (margin, twin) = rayon::join(
                 || {
                     judge.then(|| {
-                        let cost = |theta: f64| bare_cost(template, image, cfg, &Candidate { theta, ..best });
+                        let cost = |theta: f64| bare(&Candidate { theta, ..best });
                         f64::from(best.score - cost(best.theta) - best_rival(template, plane, &best, cost))
                     })
                 },
@@ -577,9 +569,10 @@ fn half_turn_twin(template: &Template, pyramid: &Pyramid, best: &Candidate, cfg:
     search(template, pyramid, &prior, &twin).score
 }
 
-/// What a pose (finest-level coordinates) loses in the angle margin for the object,
-/// as placed, lying on bare platform: `Acceptance::bare_weight` × its bare share
-/// (unmagnified); 0 without a bare platform map.
+/// What a pose (finest-level coordinates) loses against its rivals (in the angle
+/// margin and along the slide) for the object, as placed, lying on bare platform:
+/// `Acceptance::bare_weight` × its bare share (unmagnified); 0 without a bare
+/// platform map.
 fn bare_cost(template: &Template, image: &PreparedImage, cfg: &AlignConfig, pose: &Candidate) -> f32 {
     let share = (cfg.accept.bare_weight > 0.0).then(|| bare_share_of(template, image, pose, 1.0)).flatten();
     (cfg.accept.bare_weight * share.unwrap_or(0.0)) as f32

@@ -763,26 +763,3 @@ fn a_block_slid_out_from_under_a_plate_onto_bare_platform_is_taken_back() {
     assert_eq!(weighted.bare_share, Some(0.0));
     assert_eq!(weighted.doubt(&cfg.accept), None, "{weighted:?}");
 }
-
-#[test]
-fn a_window_best_off_the_object_on_bare_platform_gets_the_whole_image_searched() {
-    use pr3_align::align_judged;
-    let annotated = ImagePose::new(160.0, 120.0, 0.0);
-    let (image, mask) = paint_object(annotated, bar);
-    let platform = RgbImage::from_pixel(W, H, Rgb([90, 100, 120]));
-    let template = Template::new(&image, &mask, annotated, 1, &AlignConfig::default()).unwrap();
-    let truth = ImagePose::new(165.0, 118.0, 30.0);
-    let (image, _) = paint_object(truth, bar);
-    // A window too narrow to reach the bar 40 px across it, and a score threshold
-    // that never calls for the whole image: only the bare platform can.
-    let (s, c) = truth.theta_deg.to_radians().sin_cos();
-    let prior = ImagePose::new(truth.u + 40.0 * s, truth.v + 40.0 * c, truth.theta_deg);
-    let cfg = AlignConfig { search_radius_px: 6.0, global_below: Some(-1.0), ..AlignConfig::default() };
-    let off = |p: &ImagePose| (p.u - truth.u).hypot(p.v - truth.v);
-    let blind = align_judged(&template, &image, &prior, &cfg);
-    assert!(off(&blind.pose) > 20.0, "without a background the window's best stays: {blind:?}");
-    let seeing = align_judged(&template.with_background(&platform).unwrap(), &image, &prior, &cfg);
-    assert!(off(&seeing.pose) < 1.0, "{seeing:?}");
-    assert_eq!(seeing.bare_share, Some(0.0));
-    assert_eq!(seeing.doubt(&cfg.accept), None, "{seeing:?}");
-}
