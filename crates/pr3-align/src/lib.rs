@@ -23,6 +23,7 @@ mod score;
 mod search;
 mod slide;
 mod template;
+mod turn;
 
 pub use ambiguity::{angle_from_asymmetry_for, angle_weight_for, rotation_ambiguity, RotationAmbiguity};
 pub use error::AlignError;

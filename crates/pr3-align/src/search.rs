@@ -7,6 +7,7 @@ use crate::scale::refine_scale;
 use crate::score::{score_continuous, score_lattice, LatticeOffsets};
 use crate::slide::{slide, take_if_better};
 use crate::template::{ParallaxModel, Template};
+use crate::turn::turn_within_band;
 use image::RgbImage;
 use pr3_types::{angle_error_deg, ImagePose, METRIC_SCALE, SUCCESS_THRESHOLD};
 use rayon::prelude::*;
@@ -496,8 +497,11 @@ fn align_prepared(
     let slid_from = best;
     let slid = slide(template, pyramid, &slid_from, slide_min_px, bare);
     let best = take_if_better(template, plane, &best, &slid, bare);
-    let (best, angle_margin, part_score, twin_margin) = match template.asymmetric().filter(|_| cfg.angle_from_asymmetry)
-    {
+    let part = template.asymmetric().filter(|_| cfg.angle_from_asymmetry);
+    // Where the whole view decides the angle, the higher peak of the pose's own band
+    // (an occluder's edge can hold the search a few degrees off).
+    let best = if part.is_none() { turn_within_band(template, plane, &best, bare) } else { best };
+    let (best, angle_margin, part_score, twin_margin) = match part {
         Some(part) => {
             let (best, judged) = angle_from_part(template, part, plane, &best, cfg.accept.min_part_score as f32);
             let judged = judge.then_some(judged);
@@ -623,8 +627,7 @@ fn best_rival(template: &Template, plane: &Plane, best: &Candidate, cost: impl F
 fn search(template: &Template, pyramid: &Pyramid, prior: &ImagePose, cfg: &AlignConfig) -> Candidate {
     let mut candidates = coarse(template, pyramid, prior, cfg);
     for k in (template.finest..template.coarsest).rev() {
-        let previous_step = template.level(k + 1).angle_step_deg;
-        candidates.par_iter_mut().for_each(|c| *c = refine_lattice(template, pyramid.level(k), k, c, previous_step));
+        candidates.par_iter_mut().for_each(|c| *c = refine_lattice(template, pyramid.level(k), k, c));
         candidates.sort_by(|a, b| b.score.total_cmp(&a.score));
         // Halve the field at each level, but keep a runner-up until the finest one.
         let keep = (candidates.len().div_ceil(2)).max(2.min(candidates.len()));
@@ -705,12 +708,21 @@ fn coarse(template: &Template, pyramid: &Pyramid, prior: &ImagePose, cfg: &Align
     kept
 }
 
+/// How many of level k's angle steps either way [`refine_lattice`] tries on level
+/// k: the coarser level's step (none for the coarsest level, which is searched whole).
+pub(crate) fn lattice_turns(template: &Template, k: usize) -> i64 {
+    if k >= template.coarsest {
+        return 0;
+    }
+    (template.level(k + 1).angle_step_deg / template.level(k).angle_step_deg).ceil() as i64
+}
+
 /// A candidate of level k+1 refined on level k: lattice positions within two
 /// pixels and angles within the coarser level's step.
-fn refine_lattice(template: &Template, plane: &Plane, k: usize, c: &Candidate, previous_step: f64) -> Candidate {
+fn refine_lattice(template: &Template, plane: &Plane, k: usize, c: &Candidate) -> Candidate {
     let level = template.level(k);
     let step = level.angle_step_deg;
-    let n = (previous_step / step).ceil() as i64;
+    let n = lattice_turns(template, k);
     let (cx, cy) = ((c.u * 2.0 - 0.5).round() as isize, (c.v * 2.0 - 0.5).round() as isize);
     let parallax = template.parallax_at(k, c.u * 2.0, c.v * 2.0);
     let mut best = Candidate { score: f32::MIN, ..*c };
