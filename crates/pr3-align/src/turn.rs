@@ -13,10 +13,10 @@
 //! jenga's val 000034, whose score prefers 3.5° off, 2.5 % of it bare): one better
 //! by more than the acceptance's angle margin (`Acceptance::min_angle_margin`: less,
 //! and the image hardly tells the two angles apart) is refined and taken. (Any gain
-//! at all moved 4 of the duck's 100 val poses, by gains of −0.003 to +0.008 in its
-//! final score, 3 nearer the truth and 1 farther; the first version of the sweep,
-//! from the neighbouring angles on, moved 7, 5 of them farther: bumps of a bumpy
-//! peak, not a better one.)
+//! at all moved 4 of the duck's 100 val poses, at gains of −0.003 to +0.008 in its
+//! final score, 3 nearer the truth and 1 farther, 4.9° → 6.6°: gains the acceptance
+//! would call no difference; the first version of the sweep, from the neighbouring
+//! angles on, moved 8, 5 of them farther.)
 
 use crate::pyramid::Plane;
 use crate::score::score_continuous;
@@ -43,9 +43,9 @@ pub(crate) fn turn_within_band(
         |u: f64, v: f64, t: f64| score_continuous(level, plane, u, v, t - theta0, &template.parallax_at(k, u, v));
     // Angles a step apart strictly inside the band, beyond those the search's last
     // lattice refinement tried (the coarser level's step either way): within them
-    // the pose found is already the best, and a few hundredths' gain there only
+    // the pose found is already the best, and a few thousandths' gain there only
     // trades one bump of a bumpy peak for another (measured on the duck's val
-    // split: 7 poses moved 0.3-1.9°, 5 of them away from the truth).
+    // split: 8 poses moved, 7 of them by 0.3-1.9°, 5 away from the truth).
     let reach = lattice_turns(template, k);
     let n = (MARGIN_TURN_DEG / step).ceil() as i64 - 1;
     let turned = (-n..=n)
