@@ -500,11 +500,7 @@ fn align_prepared(
     let part = template.asymmetric().filter(|_| cfg.angle_from_asymmetry);
     // Where the whole view decides the angle, the higher peak of the pose's own band
     // (an occluder's edge can hold the search a few degrees off).
-    let best = if part.is_none() {
-        turn_within_band(template, plane, &best, cfg.accept.min_angle_margin as f32, bare)
-    } else {
-        best
-    };
+    let best = if part.is_none() { turn_within_band(template, plane, &best, bare) } else { best };
     let (best, angle_margin, part_score, twin_margin) = match part {
         Some(part) => {
             let (best, judged) = angle_from_part(template, part, plane, &best, cfg.accept.min_part_score as f32);

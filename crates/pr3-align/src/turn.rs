@@ -10,13 +10,8 @@
 //! leaves to the pose's own peak (closer than `MARGIN_TURN_DEG`), its position
 //! refined at each angle, each less the cost of what it leaves on bare platform (a
 //! pose turned onto an occluder's edge leaves a corner of the object on the felt:
-//! jenga's val 000034, whose score prefers 3.5° off, 2.5 % of it bare): one better
-//! by more than the acceptance's angle margin (`Acceptance::min_angle_margin`: less,
-//! and the image hardly tells the two angles apart) is refined and taken. (Any gain
-//! at all moved 4 of the duck's 100 val poses, at gains of −0.003 to +0.008 in its
-//! final score, 3 nearer the truth and 1 farther, 4.9° → 6.6°: gains the acceptance
-//! would call no difference; the first version of the sweep, from the neighbouring
-//! angles on, moved 8, 5 of them farther.)
+//! jenga's val 000034, whose score prefers 3.5° off, 2.5 % of it bare): a better one
+//! is refined and taken.
 
 use crate::pyramid::Plane;
 use crate::score::score_continuous;
@@ -26,13 +21,11 @@ use pr3_types::angle_error_deg;
 use rayon::prelude::*;
 
 /// `best` (finest-level coordinates, on `plane`, the finest level) or the best pose
-/// of its band of angles, by score less `cost`, where that is another peak and
-/// better by more than `min_gain`.
+/// of its band of angles, by score less `cost`, where that is another peak.
 pub(crate) fn turn_within_band(
     template: &Template,
     plane: &Plane,
     best: &Candidate,
-    min_gain: f32,
     cost: impl Fn(&Candidate) -> f32 + Sync,
 ) -> Candidate {
     let k = template.finest;
@@ -64,13 +57,13 @@ pub(crate) fn turn_within_band(
         .reduce_with(|a, b| if b.1 > a.1 { b } else { a });
     let Some((rival, rival_net)) = turned else { return *best };
     let own_net = best.score - cost(best);
-    if rival_net <= own_net + min_gain {
+    if rival_net <= own_net {
         return *best;
     }
     let moved = refine_continuous(template, plane, k, &rival);
     // Refined back within the lattice's reach, it is the pose's own peak.
     let elsewhere = angle_error_deg(moved.theta, best.theta, template.symmetry_order) > reach as f64 * step;
-    if elsewhere && moved.score - cost(&moved) > own_net + min_gain {
+    if elsewhere && moved.score - cost(&moved) > own_net {
         moved
     } else {
         *best
@@ -130,7 +123,7 @@ mod tests {
         let (template, pyramid) = scene(truth);
         let plane = pyramid.level(template.finest);
         let off = at(&template, &pyramid, ImagePose { theta_deg: 116.0, ..truth });
-        let turned = turn_within_band(&template, plane, &off, 0.02, |_| 0.0);
+        let turned = turn_within_band(&template, plane, &off, |_| 0.0);
         assert!((turned.theta - 110.0).abs() < 0.3, "{turned:?}");
         assert!(turned.score > off.score, "{turned:?} against {off:?}");
     }
@@ -141,12 +134,12 @@ mod tests {
         let (template, pyramid) = scene(truth);
         let plane = pyramid.level(template.finest);
         let found = refine_continuous(&template, plane, template.finest, &at(&template, &pyramid, truth));
-        let kept = turn_within_band(&template, plane, &found, 0.0, |_| 0.0);
+        let kept = turn_within_band(&template, plane, &found, |_| 0.0);
         assert_eq!((kept.u, kept.v, kept.theta), (found.u, found.v, found.theta));
         // 6° off, but every other angle charged a whole score (bare platform under it).
         let off = at(&template, &pyramid, ImagePose { theta_deg: 116.0, ..truth });
         let charged = |c: &Candidate| if c.theta == off.theta { 0.0 } else { 1.0 };
-        let kept = turn_within_band(&template, plane, &off, 0.0, charged);
+        let kept = turn_within_band(&template, plane, &off, charged);
         assert_eq!((kept.u, kept.v, kept.theta), (off.u, off.v, off.theta));
     }
 }
