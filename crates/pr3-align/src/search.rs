@@ -115,7 +115,10 @@ pub struct Acceptance {
     /// way round). Chosen on the dev objects' val splits: it flags the duck's flip at
     /// 0.008 and one of its 96 correct poses (0.012); the next correct one the score
     /// does not already flag is at 0.050, and no other object's correct pose comes
-    /// under 0.10 (bench/RESULTS.md).
+    /// under 0.10 (bench/RESULTS.md). Raised from 0.03 in session 32, where the
+    /// duck's model trained on another CPU type flipped its val 000023 (an image at
+    /// the frame's edge, motion-blurred) at 0.038, its nearest correct pose at 0.049:
+    /// the round value between them, below the 0.050 seen before.
     #[serde(default = "default_min_twin_margin")]
     pub min_twin_margin: f64,
     /// The least [`Alignment::position_margin`]: below it the template slid along the
@@ -158,7 +161,7 @@ fn default_min_part_score() -> f64 {
 }
 
 fn default_min_twin_margin() -> f64 {
-    0.03
+    0.04
 }
 
 fn default_min_position_margin() -> f64 {
