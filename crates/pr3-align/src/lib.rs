@@ -14,6 +14,7 @@
 mod ambiguity;
 mod bare;
 mod error;
+mod newton;
 mod parallax;
 mod part;
 mod pyramid;

@@ -132,6 +132,27 @@ impl Plane {
         (top + (bottom - top) * ay).to_array()
     }
 
+    /// [`Plane::bilinear`] and its derivatives along x and y (of the bilinear
+    /// interpolant, from the same four taps): what a Gauss-Newton step needs.
+    #[inline]
+    pub fn bilinear_with_gradient(&self, x: f32, y: f32) -> [[f32; 4]; 3] {
+        let (fx, fy) = (x - 0.5, y - 0.5);
+        let (x0, y0) = (floor(fx), floor(fy));
+        let (ax, ay) = (fx - x0, fy - y0);
+        let (x0, y0) = (x0 as isize, y0 as isize);
+        let [p00, p10, p01, p11] =
+            [(x0, y0), (x0 + 1, y0), (x0, y0 + 1), (x0 + 1, y0 + 1)].map(|(x, y)| f32x4::new(*self.clamped(x, y)));
+        let (ax, ay) = (f32x4::splat(ax), f32x4::splat(ay));
+        let top = p00 + (p10 - p00) * ax;
+        let bottom = p01 + (p11 - p01) * ax;
+        let (d_top, d_bottom) = (p10 - p00, p11 - p01);
+        [
+            (top + (bottom - top) * ay).to_array(),
+            (d_top + (d_bottom - d_top) * ay).to_array(),
+            (bottom - top).to_array(),
+        ]
+    }
+
     /// The next coarser level: 2×2 box average (an odd last row or column is dropped).
     pub fn half(&self) -> Self {
         let (w, h) = (self.width / 2, self.height / 2);

@@ -8,9 +8,10 @@
 //! is pulled toward them. So the found pose is refined once more with the
 //! template's offsets scaled about its reference point as well.
 
+use crate::newton::newton_steps;
 use crate::pyramid::Plane;
 use crate::score::{score_placed, Placement};
-use crate::search::{ascend, ascend_rounds, Candidate, ASCEND_ROUNDS};
+use crate::search::{ascend, Candidate};
 use crate::template::{Template, TemplateLevel};
 
 /// Stencil of the magnification (its logarithm): the ascent reaches 1.75 stencils,
@@ -18,8 +19,20 @@ use crate::template::{Template, TemplateLevel};
 /// over its surroundings.
 const LOG_SCALE_STEP: f64 = 0.02;
 
-/// Rounds of the ascent on every pixel of the object (see [`refine_scale`]).
-const DENSE_ROUNDS: usize = 1;
+/// How far the last refinement may take the magnification, either way (its
+/// logarithm): the coordinate ascent's reach (1.75 stencils) and a little more.
+const MAX_LOG_SCALE: f64 = 2.0 * LOG_SCALE_STEP;
+
+/// Newton steps of the last refinement, each at most `NEWTON_LIMIT` pixels, angle
+/// steps and magnification stencils before its line search. Chosen on the dev
+/// objects' val splits (bench/RESULTS.md, session 33): the duck's successes' mean
+/// angle error 1.16° with the one round of coordinate ascent on every pixel that this
+/// replaces, 0.95 / 0.89 / 0.85° after 2 / 3 / 5 steps; jenga's 0.098 → 0.090 /
+/// 0.089 / 0.089°; shape_a's and shape_b's, whose sub-grid peak lies nearer the
+/// dense one, within 0.01 px and 0.01° of before either way (the mug's angle is its
+/// handle's, see below).
+const NEWTON_ITERATIONS: usize = 3;
+const NEWTON_LIMIT: f64 = 4.0;
 
 /// The refined candidate (finest-level coordinates) and the magnification found.
 pub(crate) struct Scaled {
@@ -46,14 +59,15 @@ pub(crate) fn refine_scale(template: &Template, plane: &Plane, c: &Candidate, tu
     // Where the asymmetric part fixed the angle, the body's own patterns are what
     // cannot be trusted (a glaze's highlight stays with the light), and more of
     // them only pull the position: on the lit mug of tests/align.rs, 0.48 → 0.83 px.
-    if let Some(dense) = template.dense_finest().filter(|_| !turn_fixed) {
-        // Every pixel of the object for the last steps, from the sub-grid's peak,
-        // which lies within a fraction of a pixel of the dense one: the stencil the
-        // sub-grid's ascent ended on, DENSE_ROUNDS rounds (its score is the pose's,
-        // no threshold was set on it).
-        let dense_score = |q: &[f64; 4]| score_on(dense, q);
-        let last = h.map(|x| x * 0.5f64.powi(ASCEND_ROUNDS as i32 - 1));
-        (p, score) = ascend_rounds(p, dense_score(&p), last, axes, DENSE_ROUNDS, dense_score);
+    if !turn_fixed {
+        // Every pixel of the object (where the search's finest level is a sub-grid of
+        // it) for the last steps, from the sub-grid's peak: Newton steps over all four
+        // parameters at once (see `newton.rs`; its score is the pose's, no threshold
+        // was set on it).
+        let level = template.dense_finest().unwrap_or(template.level(k));
+        let limit = [1.0, 1.0, template.level(k).angle_step_deg, LOG_SCALE_STEP].map(|x| NEWTON_LIMIT * x);
+        let at = score_on(level, &p);
+        (p, score) = newton_steps(template, level, plane, (p, at), limit, MAX_LOG_SCALE, NEWTON_ITERATIONS);
     }
     Scaled { candidate: Candidate { u: p[0], v: p[1], theta: p[2], score }, scale: p[3].exp() }
 }

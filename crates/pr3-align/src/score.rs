@@ -256,6 +256,20 @@ impl<'a> Placement<'a> {
         Self { u: u as f32, v: v as f32, sin, cos, turn, lever: parallax.lever((cos, sin)), parallax }
     }
 
+    /// Where point `p` lands (level coordinates), and how it moves per unit of each
+    /// of the placement's parameters: u, v, the angle in degrees and the logarithm
+    /// of the magnification (the parallax's own change with them left out: a
+    /// fraction of a per cent of the point's).
+    #[inline]
+    pub(crate) fn locate(&self, p: &TemplatePoint) -> ((f32, f32), [(f32, f32); 4]) {
+        let h = self.parallax.height(p, (self.cos, self.sin));
+        let (px, py) = (self.lever.0 * h, self.lever.1 * h);
+        let (c, s) = self.turn;
+        let (rx, ry) = (c * p.dx + s * p.dy, -s * p.dx + c * p.dy);
+        let per_deg = std::f32::consts::PI / 180.0;
+        ((self.u + rx + px, self.v + ry + py), [(1.0, 0.0), (0.0, 1.0), (per_deg * ry, -per_deg * rx), (rx, ry)])
+    }
+
     /// The plane's features under point `p`, bilinear.
     #[inline]
     pub(crate) fn sample(&self, plane: &Plane, p: &TemplatePoint) -> [f32; 4] {

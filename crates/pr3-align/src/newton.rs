@@ -1,0 +1,273 @@
+//! Gauss-Newton steps on the correlation: the last refinement, converged.
+//!
+//! The coordinate ascent of `search.rs` moves one parameter at a time, and the pose's
+//! parameters are coupled (the angle turns the template about the reference point,
+//! which is not where its edges' weight lies, so the best angle moves the best
+//! position): with a few rounds from a small stencil it stops short of the peak, by
+//! up to degrees on the every-pixel level that only the last refinement reads (the
+//! duck's val split: 1.16° mean angle error of its successes after one round, 0.87°
+//! after four restarts of three). So the last refinement models the score instead, as
+//! the enhanced correlation coefficient method does (Evangelidis & Psarakis 2008,
+//! OpenCV's `findTransformECC`): the image linearised about the placement, each
+//! sector's and channel's ZNCC a ratio of a linear and the root of a quadratic form in
+//! the step, whose gradient and Hessian at the placement give a Newton step over all
+//! four parameters at once.
+
+use crate::pyramid::Plane;
+use crate::score::{score_placed, Placement};
+use crate::template::{Template, TemplateLevel};
+use nalgebra::{Matrix4, Vector4};
+
+/// How many times a step that raised the score is doubled while it keeps raising
+/// it (at most 8 × the model's step, itself within the caller's limit).
+const MAX_DOUBLINGS: usize = 3;
+
+/// The score's gradient and Hessian over (u, v, θ°, ln magnification), from the
+/// image linearised about the placement.
+struct Quadratic {
+    gradient: Vector4<f64>,
+    hessian: Matrix4<f64>,
+}
+
+/// Per sector and channel: the sums the ZNCC and its derivatives are made of.
+#[derive(Default)]
+struct ChannelSums {
+    x: f64,
+    xx: f64,
+    tx: f64,
+    /// Σ value·g, Σ w·g, Σ w·x·g and Σ w·g·gᵀ, g = ∂x/∂parameters.
+    tg: Vector4<f64>,
+    g: Vector4<f64>,
+    xg: Vector4<f64>,
+    gg: Matrix4<f64>,
+}
+
+fn quadratic(level: &TemplateLevel, plane: &Plane, place: &Placement) -> Quadratic {
+    let (mut gradient, mut hessian) = (Vector4::zeros(), Matrix4::zeros());
+    let mut usable = 0;
+    for sector in level.sectors.iter().filter(|s| s.usable) {
+        usable += 1;
+        let mut sums: [ChannelSums; 3] = Default::default();
+        for p in &level.points[sector.start..sector.end] {
+            let ((x, y), jacobian) = place.locate(p);
+            let [value, along_x, along_y] = plane.bilinear_with_gradient(x, y);
+            let w = f64::from(p.weight);
+            for (c, s) in sums.iter_mut().enumerate() {
+                if sector.channel_weights[c] == 0.0 {
+                    continue;
+                }
+                let xi = f64::from(value[c]);
+                let g = Vector4::from_fn(|k, _| {
+                    f64::from(along_x[c]) * f64::from(jacobian[k].0) + f64::from(along_y[c]) * f64::from(jacobian[k].1)
+                });
+                let t = f64::from(p.value[c]);
+                s.x += w * xi;
+                s.xx += w * xi * xi;
+                s.tx += t * xi;
+                s.tg += t * g;
+                s.g += w * g;
+                s.xg += (w * xi) * g;
+                s.gg += (w * g) * g.transpose();
+            }
+        }
+        let n = f64::from(sector.weight_sum);
+        let total: f64 = sector.channel_weights.iter().map(|&c| f64::from(c)).sum();
+        for (c, s) in sums.iter().enumerate() {
+            let variance = s.xx - s.x * s.x / n;
+            // As in the score: a flat patch and a flipped contrast count 0.
+            if sector.channel_weights[c] == 0.0 || variance <= 1e-8 || s.tx <= 0.0 {
+                continue;
+            }
+            // ZNCC(Δ) ≈ (T + aᵀΔ) / √(V + 2bᵀΔ + ΔᵀCΔ); its gradient and Hessian at 0.
+            let (t, a) = (s.tx, s.tg);
+            let b = s.xg - (s.x / n) * s.g;
+            let cov = s.gg - (s.g * s.g.transpose()) / n;
+            let root = variance.sqrt();
+            let (v3, v5) = (variance * root, variance * variance * root);
+            let weight = f64::from(sector.channel_weights[c]) / total;
+            gradient += weight * (a / root - (t / v3) * b);
+            hessian += weight
+                * (-(a * b.transpose() + b * a.transpose()) / v3 - (t / v3) * cov
+                    + (3.0 * t / v5) * (b * b.transpose()));
+        }
+    }
+    let usable = f64::from(usable.max(1));
+    Quadratic { gradient: gradient / usable, hessian: hessian / usable }
+}
+
+/// Newton steps from `p` = (u, v, θ°, ln magnification) on the finest level
+/// (`level` is it or its every-pixel version, `plane` the image's finest level),
+/// `at_p` its score: each the modelled peak, shrunk to within `limit` per parameter,
+/// then searched along: doubled while the score rises, halved once where it does not
+/// rise at all; the magnification kept within ±`max_log_scale`. At most `iterations`
+/// steps, fewer where one is lost or the model has no peak (a Hessian that is not
+/// negative definite). The score is `score_placed`'s, as the search measures it.
+pub(crate) fn newton_steps(
+    template: &Template,
+    level: &TemplateLevel,
+    plane: &Plane,
+    (p, at_p): ([f64; 4], f32),
+    limit: [f64; 4],
+    max_log_scale: f64,
+    iterations: usize,
+) -> ([f64; 4], f32) {
+    let k = template.finest;
+    let theta0 = template.pose.theta_deg;
+    let with_placement = |q: &[f64; 4], f: &mut dyn FnMut(&Placement)| {
+        let parallax = template.parallax_at(k, q[0], q[1]);
+        f(&Placement::magnified(q[0], q[1], q[2] - theta0, q[3].exp(), &parallax));
+    };
+    let score = |q: &[f64; 4]| {
+        let mut s = 0.0;
+        with_placement(q, &mut |place| s = score_placed(level, plane, place));
+        s
+    };
+    let (mut p, mut best) = (p, at_p);
+    for _ in 0..iterations {
+        let mut model = None;
+        with_placement(&p, &mut |place| model = Some(quadratic(level, plane, place)));
+        let Some(Quadratic { gradient, hessian }) = model else { break };
+        let Some(cholesky) = (-hessian).cholesky() else { break };
+        let mut step = cholesky.solve(&gradient);
+        let over = (0..4).map(|k| step[k].abs() / limit[k]).fold(0.0, f64::max);
+        if over > 1.0 {
+            step /= over;
+        }
+        // The linearised image is sharper than the score over a step (texture,
+        // noise), so the model's peak lies short of the score's: the step doubled
+        // while the score rises, halved once where it does not.
+        let at = |step: &Vector4<f64>| {
+            let mut q: [f64; 4] = std::array::from_fn(|k| p[k] + step[k]);
+            q[3] = q[3].clamp(-max_log_scale, max_log_scale);
+            (q, score(&q))
+        };
+        let (q, s) = at(&step);
+        let moved = if s > best {
+            let mut moved = (q, s);
+            for _ in 0..MAX_DOUBLINGS {
+                step *= 2.0;
+                let further = at(&step);
+                if further.1 <= moved.1 {
+                    break;
+                }
+                moved = further;
+            }
+            Some(moved)
+        } else {
+            Some(at(&(0.5 * step))).filter(|halved| halved.1 > best)
+        };
+        let Some((q, s)) = moved else { break };
+        (p, best) = (q, s);
+    }
+    (p, best)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pyramid::Pyramid;
+    use crate::AlignConfig;
+    use image::{GrayImage, Luma, Rgb, RgbImage};
+    use pr3_types::ImagePose;
+
+    /// A 160 × 60 px block (times `magnification`) on a plain platform, its reference point at `pose`,
+    /// shaded along and across it (so that every parameter changes the score); and
+    /// its mask.
+    fn block(pose: ImagePose, magnification: f64) -> (RgbImage, GrayImage) {
+        let (s, c) = pose.theta_deg.to_radians().sin_cos();
+        let mut image = RgbImage::from_pixel(320, 240, Rgb([90, 100, 120]));
+        let mut mask = GrayImage::new(320, 240);
+        for (x, y, p) in image.enumerate_pixels_mut() {
+            let (du, dv) = (f64::from(x) + 0.5 - pose.u, f64::from(y) + 0.5 - pose.v);
+            let (a, b) = ((c * du - s * dv) / magnification, (s * du + c * dv) / magnification);
+            if a.abs() <= 80.0 && b.abs() <= 30.0 {
+                let (along, across) = (a / 80.0, b / 30.0);
+                *p = Rgb([
+                    (190.0 + 40.0 * along) as u8,
+                    (140.0 - 40.0 * across) as u8,
+                    (80.0 + 20.0 * along * across) as u8,
+                ]);
+                mask.put_pixel(x, y, Luma([255]));
+            }
+        }
+        (image, mask)
+    }
+
+    fn scene(truth: ImagePose, magnification: f64) -> (Template, Pyramid) {
+        let cfg = AlignConfig::default();
+        let annotated = ImagePose::new(160.0, 120.0, 20.0);
+        let (image, mask) = block(annotated, 1.0);
+        let template = Template::new(&image, &mask, annotated, 1, &cfg).unwrap();
+        let (view, _) = block(truth, magnification);
+        let pyramid = Pyramid::new(&view, None, template.features, template.finest, template.coarsest);
+        (template, pyramid)
+    }
+
+    /// The score and the model at p (finest-level coordinates, θ in degrees).
+    fn at(template: &Template, plane: &Plane, p: [f64; 4]) -> (f32, Quadratic) {
+        let k = template.finest;
+        let parallax = template.parallax_at(k, p[0], p[1]);
+        let place = Placement::magnified(p[0], p[1], p[2] - template.pose.theta_deg, p[3].exp(), &parallax);
+        let level = template.level(k);
+        (score_placed(level, plane, &place), quadratic(level, plane, &place))
+    }
+
+    #[test]
+    fn the_models_gradient_is_the_scores_slope() {
+        let truth = ImagePose::new(170.0, 115.0, 32.0);
+        let (template, pyramid) = scene(truth, 1.0);
+        let plane = pyramid.level(template.finest);
+        let scale = 0.5f64.powi(template.finest as i32);
+        // Off the peak on every parameter, so that each slope is well away from 0.
+        let p = [truth.u * scale + 0.6, truth.v * scale - 0.4, truth.theta_deg + 1.5, 0.015];
+        let (_, model) = at(&template, plane, p);
+        for (k, h) in [0.05, 0.05, 0.05, 0.001].into_iter().enumerate() {
+            let shifted = |d: f64| {
+                let mut q = p;
+                q[k] += d;
+                f64::from(at(&template, plane, q).0)
+            };
+            let slope = (shifted(h) - shifted(-h)) / (2.0 * h);
+            let modelled = model.gradient[k];
+            assert!(
+                (modelled - slope).abs() <= 0.1 * slope.abs().max(1e-3),
+                "parameter {k}: modelled {modelled}, measured {slope}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_steps_climb_to_the_peak_from_a_pose_off_on_every_parameter() {
+        let truth = ImagePose::new(170.0, 115.0, 32.0);
+        let (template, pyramid) = scene(truth, 1.0);
+        let k = template.finest;
+        let plane = pyramid.level(k);
+        let scale = 0.5f64.powi(k as i32);
+        let start = [truth.u * scale + 0.8, truth.v * scale - 0.7, truth.theta_deg - 1.2, 0.02];
+        let (at_start, _) = at(&template, plane, start);
+        let step = template.level(k).angle_step_deg;
+        let limit = [4.0, 4.0, 4.0 * step, 0.08];
+        let (p, score) = newton_steps(&template, template.level(k), plane, (start, at_start), limit, 0.04, 6);
+        assert!(score > at_start, "{score} against {at_start}");
+        let (du, dv) = ((p[0] - truth.u * scale) / scale, (p[1] - truth.v * scale) / scale);
+        assert!(du.hypot(dv) < 0.25, "{p:?}: {du:.3}, {dv:.3} native px off");
+        assert!((p[2] - truth.theta_deg).abs() < 0.15, "{p:?}");
+        assert!(p[3].abs() < 0.005, "{p:?}");
+    }
+
+    #[test]
+    fn the_magnification_stops_at_its_bound_where_the_view_is_larger() {
+        // The view 8 % larger than the annotated one, beyond the bound of 4 %.
+        let truth = ImagePose::new(170.0, 115.0, 32.0);
+        let (template, pyramid) = scene(truth, 1.08);
+        let k = template.finest;
+        let plane = pyramid.level(k);
+        let scale = 0.5f64.powi(k as i32);
+        let start = [truth.u * scale, truth.v * scale, truth.theta_deg, 0.0];
+        let (at_start, _) = at(&template, plane, start);
+        let (p, score) =
+            newton_steps(&template, template.level(k), plane, (start, at_start), [4.0, 4.0, 4.0, 0.08], 0.04, 6);
+        assert!(score > at_start, "{score} against {at_start}");
+        assert!(p[3] > 0.03 && p[3] <= 0.04, "{p:?}");
+    }
+}
