@@ -236,38 +236,39 @@ mod tests {
         }
     }
 
-    #[test]
-    fn the_steps_climb_to_the_peak_from_a_pose_off_on_every_parameter() {
+    /// Newton steps (4-pixel, 4-angle-step, 0.08 limits, the magnification within
+    /// ±0.04, 6 at most) from the truth displaced by `off` (finest-level pixels, °,
+    /// ln magnification) on a view `magnification` times the annotated size: the
+    /// start's score, the end's, and where the end lies from the truth (native
+    /// pixels, °, ln magnification).
+    fn climb(magnification: f64, off: [f64; 4]) -> (f32, f32, [f64; 4]) {
         let truth = ImagePose::new(170.0, 115.0, 32.0);
-        let (template, pyramid) = scene(truth, 1.0);
+        let (template, pyramid) = scene(truth, magnification);
         let k = template.finest;
         let plane = pyramid.level(k);
         let scale = 0.5f64.powi(k as i32);
-        let start = [truth.u * scale + 0.8, truth.v * scale - 0.7, truth.theta_deg - 1.2, 0.02];
+        let at_truth = [truth.u * scale, truth.v * scale, truth.theta_deg, 0.0];
+        let start: [f64; 4] = std::array::from_fn(|i| at_truth[i] + off[i]);
         let (at_start, _) = at(&template, plane, start);
-        let step = template.level(k).angle_step_deg;
-        let limit = [4.0, 4.0, 4.0 * step, 0.08];
+        let limit = [4.0, 4.0, 4.0 * template.level(k).angle_step_deg, 0.08];
         let (p, score) = newton_steps(&template, template.level(k), plane, (start, at_start), limit, 0.04, 6);
+        let error = std::array::from_fn(|i| (p[i] - at_truth[i]) / if i < 2 { scale } else { 1.0 });
+        (at_start, score, error)
+    }
+
+    #[test]
+    fn the_steps_climb_to_the_peak_from_a_pose_off_on_every_parameter() {
+        let (at_start, score, error) = climb(1.0, [0.8, -0.7, -1.2, 0.02]);
         assert!(score > at_start, "{score} against {at_start}");
-        let (du, dv) = ((p[0] - truth.u * scale) / scale, (p[1] - truth.v * scale) / scale);
-        assert!(du.hypot(dv) < 0.25, "{p:?}: {du:.3}, {dv:.3} native px off");
-        assert!((p[2] - truth.theta_deg).abs() < 0.15, "{p:?}");
-        assert!(p[3].abs() < 0.005, "{p:?}");
+        assert!(error[0].hypot(error[1]) < 0.25, "{error:?}");
+        assert!(error[2].abs() < 0.15 && error[3].abs() < 0.005, "{error:?}");
     }
 
     #[test]
     fn the_magnification_stops_at_its_bound_where_the_view_is_larger() {
         // The view 8 % larger than the annotated one, beyond the bound of 4 %.
-        let truth = ImagePose::new(170.0, 115.0, 32.0);
-        let (template, pyramid) = scene(truth, 1.08);
-        let k = template.finest;
-        let plane = pyramid.level(k);
-        let scale = 0.5f64.powi(k as i32);
-        let start = [truth.u * scale, truth.v * scale, truth.theta_deg, 0.0];
-        let (at_start, _) = at(&template, plane, start);
-        let (p, score) =
-            newton_steps(&template, template.level(k), plane, (start, at_start), [4.0, 4.0, 4.0, 0.08], 0.04, 6);
+        let (at_start, score, error) = climb(1.08, [0.0; 4]);
         assert!(score > at_start, "{score} against {at_start}");
-        assert!(p[3] > 0.03 && p[3] <= 0.04, "{p:?}");
+        assert!(error[3] > 0.03 && error[3] <= 0.04, "{error:?}");
     }
 }
