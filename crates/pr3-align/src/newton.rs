@@ -14,6 +14,7 @@
 //! four parameters at once.
 
 use crate::pyramid::Plane;
+use crate::scale::placement;
 use crate::score::{score_placed, Placement};
 use crate::template::{Template, TemplateLevel};
 use nalgebra::{Matrix4, Vector4};
@@ -111,22 +112,10 @@ pub(crate) fn newton_steps(
     max_log_scale: f64,
     iterations: usize,
 ) -> ([f64; 4], f32) {
-    let k = template.finest;
-    let theta0 = template.pose.theta_deg;
-    let with_placement = |q: &[f64; 4], f: &mut dyn FnMut(&Placement)| {
-        let parallax = template.parallax_at(k, q[0], q[1]);
-        f(&Placement::magnified(q[0], q[1], q[2] - theta0, q[3].exp(), &parallax));
-    };
-    let score = |q: &[f64; 4]| {
-        let mut s = 0.0;
-        with_placement(q, &mut |place| s = score_placed(level, plane, place));
-        s
-    };
+    let score = |q: &[f64; 4]| score_placed(level, plane, &placement(template, q));
     let (mut p, mut best) = (p, at_p);
     for _ in 0..iterations {
-        let mut model = None;
-        with_placement(&p, &mut |place| model = Some(quadratic(level, plane, place)));
-        let Some(Quadratic { gradient, hessian }) = model else { break };
+        let Quadratic { gradient, hessian } = quadratic(level, plane, &placement(template, &p));
         let Some(cholesky) = (-hessian).cholesky() else { break };
         let mut step = cholesky.solve(&gradient);
         let over = (0..4).map(|k| step[k].abs() / limit[k]).fold(0.0, f64::max);
@@ -205,10 +194,7 @@ mod tests {
 
     /// The score and the model at p (finest-level coordinates, θ in degrees).
     fn at(template: &Template, plane: &Plane, p: [f64; 4]) -> (f32, Quadratic) {
-        let k = template.finest;
-        let parallax = template.parallax_at(k, p[0], p[1]);
-        let place = Placement::magnified(p[0], p[1], p[2] - template.pose.theta_deg, p[3].exp(), &parallax);
-        let level = template.level(k);
+        let (level, place) = (template.level(template.finest), placement(template, &p));
         (score_placed(level, plane, &place), quadratic(level, plane, &place))
     }
 

@@ -105,10 +105,11 @@ impl Plane {
         &self.data[y * self.width + x]
     }
 
-    /// Bilinear sample at continuous coordinates with pixel centres at
-    /// integer + 0.5, clamped at the border.
+    /// The four pixels around continuous coordinates (pixel centres at integer + 0.5,
+    /// clamped at the border) as vectors of their four channels, top-left, top-right,
+    /// bottom-left, bottom-right, and the fractions across them along x and y.
     #[inline]
-    pub fn bilinear(&self, x: f32, y: f32) -> [f32; 4] {
+    fn taps(&self, x: f32, y: f32) -> ([f32x4; 4], f32x4, f32x4) {
         let (fx, fy) = (x - 0.5, y - 0.5);
         let (x0, y0) = (floor(fx), floor(fy));
         let (ax, ay) = (fx - x0, fy - y0);
@@ -123,10 +124,16 @@ impl Plane {
         } else {
             (self.clamped(x0, y0), self.clamped(x0 + 1, y0), self.clamped(x0, y0 + 1), self.clamped(x0 + 1, y0 + 1))
         };
+        ([p00, p10, p01, p11].map(|p| f32x4::new(*p)), f32x4::splat(ax), f32x4::splat(ay))
+    }
+
+    /// Bilinear sample at continuous coordinates with pixel centres at
+    /// integer + 0.5, clamped at the border.
+    #[inline]
+    pub fn bilinear(&self, x: f32, y: f32) -> [f32; 4] {
         // All four channels as one vector (SSE, NEON): per lane the scalar formula's
         // operations in its order, so bit for bit its result.
-        let [p00, p10, p01, p11] = [p00, p10, p01, p11].map(|p| f32x4::new(*p));
-        let (ax, ay) = (f32x4::splat(ax), f32x4::splat(ay));
+        let ([p00, p10, p01, p11], ax, ay) = self.taps(x, y);
         let top = p00 + (p10 - p00) * ax;
         let bottom = p01 + (p11 - p01) * ax;
         (top + (bottom - top) * ay).to_array()
@@ -136,13 +143,7 @@ impl Plane {
     /// interpolant, from the same four taps): what a Gauss-Newton step needs.
     #[inline]
     pub fn bilinear_with_gradient(&self, x: f32, y: f32) -> [[f32; 4]; 3] {
-        let (fx, fy) = (x - 0.5, y - 0.5);
-        let (x0, y0) = (floor(fx), floor(fy));
-        let (ax, ay) = (fx - x0, fy - y0);
-        let (x0, y0) = (x0 as isize, y0 as isize);
-        let [p00, p10, p01, p11] =
-            [(x0, y0), (x0 + 1, y0), (x0, y0 + 1), (x0 + 1, y0 + 1)].map(|(x, y)| f32x4::new(*self.clamped(x, y)));
-        let (ax, ay) = (f32x4::splat(ax), f32x4::splat(ay));
+        let ([p00, p10, p01, p11], ax, ay) = self.taps(x, y);
         let top = p00 + (p10 - p00) * ax;
         let bottom = p01 + (p11 - p01) * ax;
         let (d_top, d_bottom) = (p10 - p00, p11 - p01);

@@ -30,7 +30,9 @@ const MAX_LOG_SCALE: f64 = 2.0 * LOG_SCALE_STEP;
 /// replaces, 0.95 / 0.89 / 0.85° after 2 / 3 / 5 steps; jenga's 0.098 → 0.090 /
 /// 0.089 / 0.089°; shape_a's and shape_b's, whose sub-grid peak lies nearer the
 /// dense one, within 0.01 px and 0.01° of before either way (the mug's angle is its
-/// handle's, see below).
+/// handle's, see below). The limit was not varied once the line search was in
+/// (before it, limits of 1 and 3 gave the duck the same poses: the model's step
+/// stays inside either).
 const NEWTON_ITERATIONS: usize = 3;
 const NEWTON_LIMIT: f64 = 4.0;
 
@@ -40,17 +42,20 @@ pub(crate) struct Scaled {
     pub scale: f64,
 }
 
+/// The template placed at p = [u, v, θ°, ln magnification] on the finest level,
+/// with the parallax where it stands.
+pub(crate) fn placement(template: &Template, p: &[f64; 4]) -> Placement {
+    let parallax = template.parallax_at(template.finest, p[0], p[1]);
+    Placement::magnified(p[0], p[1], p[2] - template.pose.theta_deg, p[3].exp(), &parallax)
+}
+
 /// `c` (on `plane`, the finest level, rigid) refined with the magnification free;
 /// its score is the magnified template's. With `turn_fixed` (the angle decided
 /// elsewhere, by the asymmetric part) the angle stays `c`'s.
 pub(crate) fn refine_scale(template: &Template, plane: &Plane, c: &Candidate, turn_fixed: bool) -> Scaled {
     let k = template.finest;
-    let theta0 = template.pose.theta_deg;
     // p = [u, v, θ, ln magnification].
-    let score_on = |level: &TemplateLevel, p: &[f64; 4]| {
-        let parallax = template.parallax_at(k, p[0], p[1]);
-        score_placed(level, plane, &Placement::magnified(p[0], p[1], p[2] - theta0, p[3].exp(), &parallax))
-    };
+    let score_on = |level: &TemplateLevel, p: &[f64; 4]| score_placed(level, plane, &placement(template, p));
     let start = [c.u, c.v, c.theta, 0.0];
     let h = [0.5, 0.5, 0.5 * template.level(k).angle_step_deg, LOG_SCALE_STEP];
     let axes: &[usize] = if turn_fixed { &[0, 1, 3] } else { &[0, 1, 2, 3] };

@@ -229,7 +229,7 @@ pub(crate) fn score_placed(level: &TemplateLevel, plane: &Plane, place: &Placeme
 
 /// The template placed with its reference point at continuous level coordinates
 /// (u, v), turned by `delta_deg`, magnified and displaced by the parallax.
-pub(crate) struct Placement<'a> {
+pub(crate) struct Placement {
     u: f32,
     v: f32,
     sin: f32,
@@ -238,46 +238,51 @@ pub(crate) struct Placement<'a> {
     turn: (f32, f32),
     /// [`Parallax::lever`] at this turn, once per placement.
     lever: (f32, f32),
-    parallax: &'a Parallax,
+    /// A copy (a few words), so that a placement can be made and returned where
+    /// its parallax is computed.
+    parallax: Parallax,
 }
 
-impl<'a> Placement<'a> {
-    pub(crate) fn new(u: f64, v: f64, delta_deg: f64, parallax: &'a Parallax) -> Self {
+impl Placement {
+    pub(crate) fn new(u: f64, v: f64, delta_deg: f64, parallax: &Parallax) -> Self {
         Self::magnified(u, v, delta_deg, 1.0, parallax)
     }
 
     /// The template's offsets scaled by `scale` about its reference point as well (the
     /// camera nearer or farther than in the annotated view); the parallax stays the
     /// model's.
-    pub(crate) fn magnified(u: f64, v: f64, delta_deg: f64, scale: f64, parallax: &'a Parallax) -> Self {
+    pub(crate) fn magnified(u: f64, v: f64, delta_deg: f64, scale: f64, parallax: &Parallax) -> Self {
         let (s, c) = delta_deg.to_radians().sin_cos();
         let (sin, cos) = (s as f32, c as f32);
         let turn = ((scale * c) as f32, (scale * s) as f32);
-        Self { u: u as f32, v: v as f32, sin, cos, turn, lever: parallax.lever((cos, sin)), parallax }
+        Self { u: u as f32, v: v as f32, sin, cos, turn, lever: parallax.lever((cos, sin)), parallax: *parallax }
     }
 
-    /// Where point `p` lands (level coordinates), and how it moves per unit of each
-    /// of the placement's parameters: u, v, the angle in degrees and the logarithm
-    /// of the magnification (the parallax's own change with them left out: a
-    /// fraction of a per cent of the point's).
+    /// Where point `p` lands, level coordinates.
     #[inline]
-    pub(crate) fn locate(&self, p: &TemplatePoint) -> ((f32, f32), [(f32, f32); 4]) {
+    fn position(&self, p: &TemplatePoint) -> (f32, f32) {
         let h = self.parallax.height(p, (self.cos, self.sin));
         let (px, py) = (self.lever.0 * h, self.lever.1 * h);
         let (c, s) = self.turn;
+        (self.u + c * p.dx + s * p.dy + px, self.v - s * p.dx + c * p.dy + py)
+    }
+
+    /// Where point `p` lands, and how it moves per unit of each of the placement's
+    /// parameters: u, v, the angle in degrees and the logarithm of the magnification
+    /// (the parallax's own change with them left out: a fraction of a per cent of
+    /// the point's).
+    #[inline]
+    pub(crate) fn locate(&self, p: &TemplatePoint) -> ((f32, f32), [(f32, f32); 4]) {
+        let (c, s) = self.turn;
         let (rx, ry) = (c * p.dx + s * p.dy, -s * p.dx + c * p.dy);
         let per_deg = std::f32::consts::PI / 180.0;
-        ((self.u + rx + px, self.v + ry + py), [(1.0, 0.0), (0.0, 1.0), (per_deg * ry, -per_deg * rx), (rx, ry)])
+        (self.position(p), [(1.0, 0.0), (0.0, 1.0), (per_deg * ry, -per_deg * rx), (rx, ry)])
     }
 
     /// The plane's features under point `p`, bilinear.
     #[inline]
     pub(crate) fn sample(&self, plane: &Plane, p: &TemplatePoint) -> [f32; 4] {
-        let h = self.parallax.height(p, (self.cos, self.sin));
-        let (px, py) = (self.lever.0 * h, self.lever.1 * h);
-        let (c, s) = self.turn;
-        let x = self.u + c * p.dx + s * p.dy + px;
-        let y = self.v - s * p.dx + c * p.dy + py;
+        let (x, y) = self.position(p);
         plane.bilinear(x, y)
     }
 }
