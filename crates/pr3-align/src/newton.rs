@@ -98,7 +98,8 @@ fn quadratic(level: &TemplateLevel, plane: &Plane, place: &Placement) -> Quadrat
 
 /// Newton steps from `p` = (u, v, θ°, ln magnification) on the finest level
 /// (`level` is it or its every-pixel version, `plane` the image's finest level),
-/// `at_p` its score: each the modelled peak, shrunk to within `limit` per parameter,
+/// `at_p` its score: each the modelled peak, shrunk to within `limit` per parameter
+/// (a parameter whose limit is 0 stays where it is),
 /// then searched along: doubled while the score rises, halved once where it does not
 /// rise at all; the magnification kept within ±`max_log_scale`. At most `iterations`
 /// steps, fewer where one is lost or the model has no peak (a Hessian that is not
@@ -115,10 +116,17 @@ pub(crate) fn newton_steps(
     let score = |q: &[f64; 4]| score_placed(level, plane, &placement(template, q));
     let (mut p, mut best) = (p, at_p);
     for _ in 0..iterations {
-        let Quadratic { gradient, hessian } = quadratic(level, plane, &placement(template, &p));
+        let Quadratic { mut gradient, mut hessian } = quadratic(level, plane, &placement(template, &p));
+        // A parameter whose limit is 0 is held: its row and column out of the step.
+        for k in (0..4).filter(|&k| limit[k] == 0.0) {
+            gradient[k] = 0.0;
+            hessian.row_mut(k).fill(0.0);
+            hessian.column_mut(k).fill(0.0);
+            hessian[(k, k)] = -1.0;
+        }
         let Some(cholesky) = (-hessian).cholesky() else { break };
         let mut step = cholesky.solve(&gradient);
-        let over = (0..4).map(|k| step[k].abs() / limit[k]).fold(0.0, f64::max);
+        let over = (0..4).filter(|&k| limit[k] > 0.0).map(|k| step[k].abs() / limit[k]).fold(0.0, f64::max);
         if over > 1.0 {
             step /= over;
         }
@@ -248,6 +256,50 @@ mod tests {
         assert!(score > at_start, "{score} against {at_start}");
         assert!(error[0].hypot(error[1]) < 0.25, "{error:?}");
         assert!(error[2].abs() < 0.15 && error[3].abs() < 0.005, "{error:?}");
+    }
+
+    #[test]
+    fn a_plate_over_one_end_is_left_out_of_the_steps() {
+        let truth = ImagePose::new(170.0, 115.0, 32.0);
+        let (template, _) = scene(truth, 1.0);
+        // A blue plate over the block's right end and the platform beyond it.
+        let (mut view, _) = block(truth, 1.0);
+        let (s, c) = truth.theta_deg.to_radians().sin_cos();
+        for (x, y, p) in view.enumerate_pixels_mut() {
+            let (du, dv) = (f64::from(x) + 0.5 - truth.u, f64::from(y) + 0.5 - truth.v);
+            let (a, b) = (c * du - s * dv, s * du + c * dv);
+            if a > 40.0 && b.abs() < 50.0 {
+                *p = Rgb([40, 60, 160]);
+            }
+        }
+        let k = template.finest;
+        let pyramid = Pyramid::new(&view, None, template.features, k, template.coarsest);
+        let plane = pyramid.level(k);
+        let scale = 0.5f64.powi(k as i32);
+        let start = [truth.u * scale + 0.5, truth.v * scale - 0.4, truth.theta_deg + 0.8, 0.0];
+        let level = template.dense_finest().unwrap_or(template.level(k));
+        let hidden = crate::scale::hidden_sectors(level, plane, &placement(&template, &start));
+        let count = hidden.iter().filter(|&&h| h).count();
+        assert!(count >= 1 && count < hidden.len(), "{hidden:?}");
+        // Where the ends lie from the truth: native pixels and degrees.
+        let error =
+            |p: [f64; 4]| ((p[0] / scale - truth.u).hypot(p[1] / scale - truth.v), (p[2] - truth.theta_deg).abs());
+        let limit = [4.0, 4.0, 4.0 * template.level(k).angle_step_deg, 0.08];
+        let all = score_placed(level, plane, &placement(&template, &start));
+        let (with_all, _) = newton_steps(&template, level, plane, (start, all), limit, 0.04, 3);
+        let found = crate::scale::refine_scale(&template, plane, &candidate(start), false);
+        let c = &found.candidate;
+        let (position, angle) = error([c.u, c.v, c.theta, 0.0]);
+        let (position_all, angle_all) = error(with_all);
+        // With the plate's sector the steps end 0.7 px and 0.7° off (measured).
+        let against =
+            format!("{position} px, {angle}° against {position_all} px, {angle_all}° with the plate's sector");
+        assert!(position < 0.25 && angle < 0.1, "{against}");
+        assert!(angle < angle_all && position < position_all, "{against}");
+    }
+
+    fn candidate(p: [f64; 4]) -> crate::search::Candidate {
+        crate::search::Candidate { u: p[0], v: p[1], theta: p[2], score: 0.0 }
     }
 
     #[test]

@@ -10,7 +10,7 @@
 
 use crate::newton::newton_steps;
 use crate::pyramid::Plane;
-use crate::score::{score_placed, Placement};
+use crate::score::{score_placed, sector_scores, Placement};
 use crate::search::{ascend, Candidate};
 use crate::template::{Template, TemplateLevel};
 
@@ -35,6 +35,29 @@ const MAX_LOG_SCALE: f64 = 2.0 * LOG_SCALE_STEP;
 /// stays inside either).
 const NEWTON_ITERATIONS: usize = 3;
 const NEWTON_LIMIT: f64 = 4.0;
+
+/// A sector (pie slice of the template about its reference point, see
+/// `score::combine`) that correlates at under this share of the best sector's level
+/// where the sub-grid's ascent ended is taken for hidden (a plate or bar over that
+/// side of the object), and the Newton steps leave it out. The occluder's edges and
+/// colours pull the pose in that sector's correlation: on jenga's val split the
+/// partly hidden blocks' correct angles averaged 0.29° against 0.06° for the
+/// unhidden ones. Chosen on the dev objects' val splits (bench/RESULTS.md, session
+/// 34): the unhidden blocks' sectors correlate at 0.8-0.95, the hidden ones' at
+/// 0.2-0.6; at 0.5 × the best the successes' mean angle errors (duck 0.883 → 0.853°,
+/// jenga 0.091 → 0.086°) and positions improve on every object the steps run on; at
+/// 0.6-0.7 jenga's improve further (0.079°, 0.072°) but the duck's turn worse (0.905°,
+/// 1.005°): a duck's sector carries more of its angle, and one lit unevenly
+/// correlates lower on its own.
+const HIDDEN_SECTOR_SHARE: f32 = 0.5;
+
+/// The sectors of `level` placed by `place` that correlate at under
+/// `HIDDEN_SECTOR_SHARE` × the best sector's level.
+pub(crate) fn hidden_sectors(level: &TemplateLevel, plane: &Plane, place: &Placement) -> Vec<bool> {
+    let each = sector_scores(level, plane, place);
+    let best = each.iter().flatten().copied().fold(f32::NEG_INFINITY, f32::max);
+    each.iter().map(|z| z.is_some_and(|z| z < HIDDEN_SECTOR_SHARE * best)).collect()
+}
 
 /// The refined candidate (finest-level coordinates) and the magnification found.
 pub(crate) struct Scaled {
@@ -70,9 +93,20 @@ pub(crate) fn refine_scale(template: &Template, plane: &Plane, c: &Candidate, tu
         // parameters at once (see `newton.rs`; its score is the pose's, no threshold
         // was set on it).
         let level = template.dense_finest().unwrap_or(template.level(k));
-        let limit = [1.0, 1.0, template.level(k).angle_step_deg, LOG_SCALE_STEP].map(|x| NEWTON_LIMIT * x);
-        let at = score_on(level, &p);
-        (p, score) = newton_steps(template, level, plane, (p, at), limit, MAX_LOG_SCALE, NEWTON_ITERATIONS);
+        let mut limit = [1.0, 1.0, template.level(k).angle_step_deg, LOG_SCALE_STEP].map(|x| NEWTON_LIMIT * x);
+        let hidden = hidden_sectors(level, plane, &placement(template, &p));
+        if hidden.iter().any(|&h| h) {
+            // The steps on what the view shows of the object; the magnification,
+            // which the hidden side would have measured, held at the sub-grid's.
+            limit[3] = 0.0;
+            let seen = level.without_sectors(&hidden);
+            let at = score_on(&seen, &p);
+            (p, _) = newton_steps(template, &seen, plane, (p, at), limit, MAX_LOG_SCALE, NEWTON_ITERATIONS);
+            score = score_on(level, &p);
+        } else {
+            let at = score_on(level, &p);
+            (p, score) = newton_steps(template, level, plane, (p, at), limit, MAX_LOG_SCALE, NEWTON_ITERATIONS);
+        }
     }
     Scaled { candidate: Candidate { u: p[0], v: p[1], theta: p[2], score }, scale: p[3].exp() }
 }

@@ -218,13 +218,29 @@ pub(crate) fn score_continuous(
 
 /// ZNCC of the template placed by `place`, bilinear sampling.
 pub(crate) fn score_placed(level: &TemplateLevel, plane: &Plane, place: &Placement) -> f32 {
-    combine(level, |range| {
-        let mut sums = Sums::default();
-        for p in &level.points[range] {
-            sums.add(p, &place.sample(plane, p));
-        }
-        sums
-    })
+    combine(level, |range| placed_sums(level, plane, place, range))
+}
+
+/// Each sector's own ZNCC with the template placed by `place` (`None`: not usable).
+pub(crate) fn sector_scores(level: &TemplateLevel, plane: &Plane, place: &Placement) -> Vec<Option<f32>> {
+    level
+        .sectors
+        .iter()
+        .map(|sector| {
+            sector.usable.then(|| {
+                placed_sums(level, plane, place, sector.start..sector.end)
+                    .zncc(sector.weight_sum, &sector.channel_weights)
+            })
+        })
+        .collect()
+}
+
+fn placed_sums(level: &TemplateLevel, plane: &Plane, place: &Placement, range: std::ops::Range<usize>) -> Sums {
+    let mut sums = Sums::default();
+    for p in &level.points[range] {
+        sums.add(p, &place.sample(plane, p));
+    }
+    sums
 }
 
 /// The template placed with its reference point at continuous level coordinates

@@ -314,6 +314,17 @@ impl Template {
     }
 }
 
+impl TemplateLevel {
+    /// The level with the sectors where `hidden` is true left out of its score.
+    pub(crate) fn without_sectors(&self, hidden: &[bool]) -> Self {
+        let mut level = self.clone();
+        for (sector, _) in level.sectors.iter_mut().zip(hidden).filter(|(_, &h)| h) {
+            sector.usable = false;
+        }
+        level
+    }
+}
+
 /// The larger side of the mask's bounding box, native pixels.
 fn mask_extent(mask: &GrayImage) -> Option<f64> {
     let (mut x0, mut y0, mut x1, mut y1) = (u32::MAX, u32::MAX, 0, 0);
