@@ -39,16 +39,16 @@ const NEWTON_LIMIT: f64 = 4.0;
 /// A sector (pie slice of the template about its reference point, see
 /// `score::combine`) that correlates at under this share of the best sector's level
 /// where the sub-grid's ascent ended is taken for hidden (a plate or bar over that
-/// side of the object), and the Newton steps leave it out. The occluder's edges and
-/// colours pull the pose in that sector's correlation: on jenga's val split the
-/// partly hidden blocks' correct angles averaged 0.29° against 0.06° for the
-/// unhidden ones. Chosen on the dev objects' val splits (bench/RESULTS.md, session
-/// 34): the unhidden blocks' sectors correlate at 0.8-0.95, the hidden ones' at
-/// 0.2-0.6; at 0.5 × the best the successes' mean angle errors (duck 0.883 → 0.853°,
-/// jenga 0.091 → 0.086°) and positions improve on every object the steps run on; at
-/// 0.6-0.7 jenga's improve further (0.079°, 0.072°) but the duck's turn worse (0.905°,
-/// 1.005°): a duck's sector carries more of its angle, and one lit unevenly
-/// correlates lower on its own.
+/// side of the object), and the Newton steps leave that side out. The occluder's
+/// edges and colours pull the pose in that sector's correlation: on jenga's val
+/// split the partly hidden blocks' correct angles averaged 0.29° against 0.06° for
+/// the unhidden ones. The unhidden blocks' sectors correlate at 0.8-0.95, the hidden
+/// ones' at 0.1-0.6. Chosen on the dev objects' val splits (bench/RESULTS.md,
+/// session 34; successes' mean angle error): jenga 0.091 → 0.074°, the duck 0.883 →
+/// 0.788°, shape_a 0.233 → 0.237° (its 10 hidden views move ±0.3° either way, its
+/// position 0.291 → 0.284 px). The four sectors themselves with theirs left out:
+/// jenga 0.086°, the duck 0.853°, at 0.6 or 0.7 × the best jenga's 0.079 / 0.072°
+/// but the duck's 0.905 / 1.005° (a duck's sector carries more of its angle).
 const HIDDEN_SECTOR_SHARE: f32 = 0.5;
 
 /// The sectors of `level` placed by `place` that correlate at under
@@ -94,12 +94,19 @@ pub(crate) fn refine_scale(template: &Template, plane: &Plane, c: &Candidate, tu
         // was set on it).
         let level = template.dense_finest().unwrap_or(template.level(k));
         let mut limit = [1.0, 1.0, template.level(k).angle_step_deg, LOG_SCALE_STEP].map(|x| NEWTON_LIMIT * x);
-        let hidden = hidden_sectors(level, plane, &placement(template, &p));
+        let place = placement(template, &p);
+        let hidden = hidden_sectors(level, plane, &place);
         if hidden.iter().any(|&h| h) {
-            // The steps on what the view shows of the object; the magnification,
-            // which the hidden side would have measured, held at the sub-grid's.
+            // The steps on what the view shows of the object: the level in slices
+            // half as wide, those under the share left out, so that less of what is
+            // seen goes with what is hidden (or, where the level has too few points
+            // to split, its own hidden sectors); the magnification, which the hidden
+            // side would have measured, held at the sub-grid's.
+            let seen = match template.split_finest() {
+                Some(split) => split.without_sectors(&hidden_sectors(split, plane, &place)),
+                None => level.without_sectors(&hidden),
+            };
             limit[3] = 0.0;
-            let seen = level.without_sectors(&hidden);
             let at = score_on(&seen, &p);
             (p, _) = newton_steps(template, &seen, plane, (p, at), limit, MAX_LOG_SCALE, NEWTON_ITERATIONS);
             score = score_on(level, &p);

@@ -96,6 +96,10 @@ pub struct Template {
     /// The finest level with every pixel of the object, where `levels` keeps a
     /// sub-grid of it (more than `MAX_POINTS` pixels).
     dense: Option<TemplateLevel>,
+    /// That level (or the finest, where there is no denser one) in twice the
+    /// sectors, for the last refinement where part of the object is hidden
+    /// (`crate::scale`).
+    split: Option<TemplateLevel>,
     /// The object's own pixels, for telling where it would lie on bare platform.
     pub(crate) footprint: Footprint,
     /// The platform without the object (see [`Template::with_background`]).
@@ -204,6 +208,10 @@ impl Template {
         let asymmetric = asymmetric_points(pyramid.level(finest), reference_at(finest), intensity_weight);
         let dense = level_points(pyramid.level(finest), reference_at(finest), options(true, cfg.sectors, usize::MAX))
             .filter(|dense| dense.points.len() > levels[finest].points.len());
+        let max_points = if dense.is_some() { usize::MAX } else { MAX_POINTS };
+        let split =
+            level_points(pyramid.level(finest), reference_at(finest), options(true, 2 * cfg.sectors, max_points))
+                .filter(|split| split.sectors.len() > levels[finest].sectors.len());
         Ok(Self {
             pose,
             symmetry_order: symmetry_order.max(1),
@@ -217,6 +225,7 @@ impl Template {
             interior,
             asymmetric,
             dense,
+            split,
             footprint: Footprint::new(mask, (pose.u, pose.v)),
             background: None,
         })
@@ -278,7 +287,7 @@ impl Template {
     /// The template without its ring points (the object's own pixels only), in one
     /// sector.
     pub fn interior_only(&self) -> Self {
-        Self { levels: self.interior.clone(), dense: None, ..self.clone() }
+        Self { levels: self.interior.clone(), dense: None, split: None, ..self.clone() }
     }
 
     /// The parallax at level `k` for the reference point at level coordinates (u, v).
@@ -311,6 +320,12 @@ impl Template {
     /// duck's), and with them their edges' share of the angle's precision.
     pub fn dense_finest(&self) -> Option<&TemplateLevel> {
         self.dense.as_ref()
+    }
+
+    /// The level the last refinement runs on (`dense_finest`, else the finest) in
+    /// twice the sectors, if it has enough points for them.
+    pub(crate) fn split_finest(&self) -> Option<&TemplateLevel> {
+        self.split.as_ref()
     }
 }
 
