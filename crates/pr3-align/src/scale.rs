@@ -45,8 +45,9 @@ const NEWTON_LIMIT: f64 = 4.0;
 /// the unhidden ones. The unhidden blocks' sectors correlate at 0.8-0.95, the hidden
 /// ones' at 0.1-0.6. Chosen on the dev objects' val splits (bench/RESULTS.md,
 /// session 34; successes' mean angle error): jenga 0.091 → 0.074°, the duck 0.883 →
-/// 0.788°, shape_a 0.233 → 0.237° (its 10 hidden views move ±0.3° either way, its
-/// position 0.291 → 0.284 px). The four sectors themselves with theirs left out:
+/// 0.788°, shape_b 0.443 → 0.428° (its position 0.514 → 0.516 px), shape_a 0.233 →
+/// 0.237° (a hair worse: its 10 hidden views move ±0.3° either way; its position
+/// 0.291 → 0.284 px). The four sectors themselves with theirs left out:
 /// jenga 0.086°, the duck 0.853°, at 0.6 or 0.7 × the best jenga's 0.079 / 0.072°
 /// but the duck's 0.905 / 1.005° (a duck's sector carries more of its angle).
 const HIDDEN_SECTOR_SHARE: f32 = 0.5;
