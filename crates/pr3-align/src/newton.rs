@@ -277,8 +277,9 @@ mod tests {
         let plane = pyramid.level(k);
         let scale = 0.5f64.powi(k as i32);
         let start = [truth.u * scale + 0.5, truth.v * scale - 0.4, truth.theta_deg + 0.8, 0.0];
-        let level = template.dense_finest().unwrap_or(template.level(k));
-        let hidden = crate::scale::hidden_sectors(level, plane, &placement(&template, &start));
+        let level = template.last_refinement_level();
+        let each = crate::score::sector_scores(level, plane, &placement(&template, &start));
+        let hidden = crate::scale::hidden_sectors(&each);
         let count = hidden.iter().filter(|&&h| h).count();
         assert!(count >= 1 && count < hidden.len(), "{hidden:?}");
         // Where the ends lie from the truth: native pixels and degrees.

@@ -10,7 +10,7 @@
 
 use crate::newton::newton_steps;
 use crate::pyramid::Plane;
-use crate::score::{score_placed, sector_scores, Placement};
+use crate::score::{mean_score, score_placed, sector_scores, Placement};
 use crate::search::{ascend, Candidate};
 use crate::template::{Template, TemplateLevel};
 
@@ -52,10 +52,9 @@ const NEWTON_LIMIT: f64 = 4.0;
 /// but the duck's 0.905 / 1.005° (a duck's sector carries more of its angle).
 const HIDDEN_SECTOR_SHARE: f32 = 0.5;
 
-/// The sectors of `level` placed by `place` that correlate at under
-/// `HIDDEN_SECTOR_SHARE` × the best sector's level.
-pub(crate) fn hidden_sectors(level: &TemplateLevel, plane: &Plane, place: &Placement) -> Vec<bool> {
-    let each = sector_scores(level, plane, place);
+/// Which of the sectors whose scores are `each` ([`sector_scores`]) correlate at
+/// under `HIDDEN_SECTOR_SHARE` × the best sector's level.
+pub(crate) fn hidden_sectors(each: &[Option<f32>]) -> Vec<bool> {
     let best = each.iter().flatten().copied().fold(f32::NEG_INFINITY, f32::max);
     each.iter().map(|z| z.is_some_and(|z| z < HIDDEN_SECTOR_SHARE * best)).collect()
 }
@@ -93,10 +92,11 @@ pub(crate) fn refine_scale(template: &Template, plane: &Plane, c: &Candidate, tu
         // it) for the last steps, from the sub-grid's peak: Newton steps over all four
         // parameters at once (see `newton.rs`; its score is the pose's, no threshold
         // was set on it).
-        let level = template.dense_finest().unwrap_or(template.level(k));
+        let level = template.last_refinement_level();
         let mut limit = [1.0, 1.0, template.level(k).angle_step_deg, LOG_SCALE_STEP].map(|x| NEWTON_LIMIT * x);
         let place = placement(template, &p);
-        let hidden = hidden_sectors(level, plane, &place);
+        let each = sector_scores(level, plane, &place);
+        let hidden = hidden_sectors(&each);
         if hidden.iter().any(|&h| h) {
             // The steps on what the view shows of the object: the level in slices
             // half as wide, those under the share left out, so that less of what is
@@ -104,7 +104,7 @@ pub(crate) fn refine_scale(template: &Template, plane: &Plane, c: &Candidate, tu
             // to split, its own hidden sectors); the magnification, which the hidden
             // side would have measured, held at the sub-grid's.
             let seen = match template.split_finest() {
-                Some(split) => split.without_sectors(&hidden_sectors(split, plane, &place)),
+                Some(split) => split.without_sectors(&hidden_sectors(&sector_scores(split, plane, &place))),
                 None => level.without_sectors(&hidden),
             };
             limit[3] = 0.0;
@@ -112,7 +112,7 @@ pub(crate) fn refine_scale(template: &Template, plane: &Plane, c: &Candidate, tu
             (p, _) = newton_steps(template, &seen, plane, (p, at), limit, MAX_LOG_SCALE, NEWTON_ITERATIONS);
             score = score_on(level, &p);
         } else {
-            let at = score_on(level, &p);
+            let at = mean_score(each);
             (p, score) = newton_steps(template, level, plane, (p, at), limit, MAX_LOG_SCALE, NEWTON_ITERATIONS);
         }
     }

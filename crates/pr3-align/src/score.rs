@@ -191,14 +191,27 @@ pub(crate) fn score_lattice(level: &TemplateLevel, plane: &Plane, offsets: &Latt
 /// object and an occluder over one side disturb that sector's term only. (Dropping
 /// the worst sectors as well was measured: it also drops the one small part that
 /// tells a mug's angle, its handle, and collapses that object.)
-fn combine(level: &TemplateLevel, mut sums_of: impl FnMut(std::ops::Range<usize>) -> Sums) -> f32 {
+fn combine(level: &TemplateLevel, sums_of: impl FnMut(std::ops::Range<usize>) -> Sums) -> f32 {
+    mean_score(each_sector(level, sums_of))
+}
+
+/// Each sector's ZNCC from its sums (`None`: not usable, and not summed).
+fn each_sector<'a>(
+    level: &'a TemplateLevel,
+    mut sums_of: impl FnMut(std::ops::Range<usize>) -> Sums + 'a,
+) -> impl Iterator<Item = Option<f32>> + 'a {
+    level.sectors.iter().map(move |sector| {
+        sector.usable.then(|| sums_of(sector.start..sector.end).zncc(sector.weight_sum, &sector.channel_weights))
+    })
+}
+
+/// The level's score from its sectors' own ([`sector_scores`]): their mean over the
+/// usable ones.
+pub(crate) fn mean_score(scores: impl IntoIterator<Item = Option<f32>>) -> f32 {
     let (mut total, mut usable) = (0.0, 0);
-    for sector in &level.sectors {
-        let sums = sums_of(sector.start..sector.end);
-        if sector.usable {
-            total += sums.zncc(sector.weight_sum, &sector.channel_weights);
-            usable += 1;
-        }
+    for z in scores.into_iter().flatten() {
+        total += z;
+        usable += 1;
     }
     total / usable.max(1) as f32
 }
@@ -223,16 +236,7 @@ pub(crate) fn score_placed(level: &TemplateLevel, plane: &Plane, place: &Placeme
 
 /// Each sector's own ZNCC with the template placed by `place` (`None`: not usable).
 pub(crate) fn sector_scores(level: &TemplateLevel, plane: &Plane, place: &Placement) -> Vec<Option<f32>> {
-    level
-        .sectors
-        .iter()
-        .map(|sector| {
-            sector.usable.then(|| {
-                placed_sums(level, plane, place, sector.start..sector.end)
-                    .zncc(sector.weight_sum, &sector.channel_weights)
-            })
-        })
-        .collect()
+    each_sector(level, |range| placed_sums(level, plane, place, range)).collect()
 }
 
 fn placed_sums(level: &TemplateLevel, plane: &Plane, place: &Placement, range: std::ops::Range<usize>) -> Sums {

@@ -208,10 +208,13 @@ impl Template {
         let asymmetric = asymmetric_points(pyramid.level(finest), reference_at(finest), intensity_weight);
         let dense = level_points(pyramid.level(finest), reference_at(finest), options(true, cfg.sectors, usize::MAX))
             .filter(|dense| dense.points.len() > levels[finest].points.len());
-        let max_points = if dense.is_some() { usize::MAX } else { MAX_POINTS };
+        let (max_points, sectors) = match &dense {
+            Some(dense) => (usize::MAX, dense.sectors.len()),
+            None => (MAX_POINTS, levels[finest].sectors.len()),
+        };
         let split =
             level_points(pyramid.level(finest), reference_at(finest), options(true, 2 * cfg.sectors, max_points))
-                .filter(|split| split.sectors.len() > levels[finest].sectors.len());
+                .filter(|split| split.sectors.len() > sectors);
         Ok(Self {
             pose,
             symmetry_order: symmetry_order.max(1),
@@ -322,8 +325,14 @@ impl Template {
         self.dense.as_ref()
     }
 
-    /// The level the last refinement runs on (`dense_finest`, else the finest) in
-    /// twice the sectors, if it has enough points for them.
+    /// The level the last refinement runs on: every pixel of the finest level
+    /// (`dense_finest`), else the finest level itself.
+    pub(crate) fn last_refinement_level(&self) -> &TemplateLevel {
+        self.dense.as_ref().unwrap_or(&self.levels[self.finest])
+    }
+
+    /// [`Template::last_refinement_level`] in twice the sectors, if it has enough
+    /// points for them.
     pub(crate) fn split_finest(&self) -> Option<&TemplateLevel> {
         self.split.as_ref()
     }
