@@ -15,9 +15,10 @@
 
 use crate::pyramid::Plane;
 use crate::scale::placement;
-use crate::score::{score_placed, Placement};
-use crate::template::{Template, TemplateLevel};
+use crate::score::{score_placed_parallel, Placement};
+use crate::template::{Sector, Template, TemplateLevel};
 use nalgebra::{Matrix4, Vector4};
+use rayon::prelude::*;
 
 /// How many times a step that raised the score is doubled while it keeps raising
 /// it (at most 8 × the model's step, itself within the caller's limit).
@@ -43,57 +44,76 @@ struct ChannelSums {
     gg: Matrix4<f64>,
 }
 
+/// The sectors on rayon's threads (the steps run alone, and this is most of their
+/// time); their terms are added in the sectors' and channels' order, as one thread
+/// would, so the model is bit for bit the serial sum's.
 fn quadratic(level: &TemplateLevel, plane: &Plane, place: &Placement) -> Quadratic {
+    let terms: Vec<Vec<(Vector4<f64>, Matrix4<f64>)>> =
+        level.sectors.par_iter().filter(|s| s.usable).map(|sector| sector_terms(level, plane, place, sector)).collect();
     let (mut gradient, mut hessian) = (Vector4::zeros(), Matrix4::zeros());
-    let mut usable = 0;
-    for sector in level.sectors.iter().filter(|s| s.usable) {
-        usable += 1;
-        let mut sums: [ChannelSums; 3] = Default::default();
-        for p in &level.points[sector.start..sector.end] {
-            let ((x, y), jacobian) = place.locate(p);
-            let [value, along_x, along_y] = plane.bilinear_with_gradient(x, y);
-            let w = f64::from(p.weight);
-            for (c, s) in sums.iter_mut().enumerate() {
-                if sector.channel_weights[c] == 0.0 {
-                    continue;
-                }
-                let xi = f64::from(value[c]);
-                let g = Vector4::from_fn(|k, _| {
-                    f64::from(along_x[c]) * f64::from(jacobian[k].0) + f64::from(along_y[c]) * f64::from(jacobian[k].1)
-                });
-                let t = f64::from(p.value[c]);
-                s.x += w * xi;
-                s.xx += w * xi * xi;
-                s.tx += t * xi;
-                s.tg += t * g;
-                s.g += w * g;
-                s.xg += (w * xi) * g;
-                s.gg += (w * g) * g.transpose();
-            }
-        }
-        let n = f64::from(sector.weight_sum);
-        let total: f64 = sector.channel_weights.iter().map(|&c| f64::from(c)).sum();
-        for (c, s) in sums.iter().enumerate() {
-            let variance = s.xx - s.x * s.x / n;
-            // As in the score: a flat patch and a flipped contrast count 0.
-            if sector.channel_weights[c] == 0.0 || variance <= 1e-8 || s.tx <= 0.0 {
+    for (g, h) in terms.iter().flatten() {
+        gradient += g;
+        hessian += h;
+    }
+    let usable = f64::from(terms.len().max(1) as u32);
+    Quadratic { gradient: gradient / usable, hessian: hessian / usable }
+}
+
+/// One sector's terms of the score's gradient and Hessian, one per channel that
+/// counts, each already weighted by the channel's share (not yet by the sectors').
+fn sector_terms(
+    level: &TemplateLevel,
+    plane: &Plane,
+    place: &Placement,
+    sector: &Sector,
+) -> Vec<(Vector4<f64>, Matrix4<f64>)> {
+    let mut terms = Vec::with_capacity(3);
+    let mut sums: [ChannelSums; 3] = Default::default();
+    for p in &level.points[sector.start..sector.end] {
+        let ((x, y), jacobian) = place.locate(p);
+        let [value, along_x, along_y] = plane.bilinear_with_gradient(x, y);
+        let w = f64::from(p.weight);
+        for (c, s) in sums.iter_mut().enumerate() {
+            if sector.channel_weights[c] == 0.0 {
                 continue;
             }
-            // ZNCC(Δ) ≈ (T + aᵀΔ) / √(V + 2bᵀΔ + ΔᵀCΔ); its gradient and Hessian at 0.
-            let (t, a) = (s.tx, s.tg);
-            let b = s.xg - (s.x / n) * s.g;
-            let cov = s.gg - (s.g * s.g.transpose()) / n;
-            let root = variance.sqrt();
-            let (v3, v5) = (variance * root, variance * variance * root);
-            let weight = f64::from(sector.channel_weights[c]) / total;
-            gradient += weight * (a / root - (t / v3) * b);
-            hessian += weight
-                * (-(a * b.transpose() + b * a.transpose()) / v3 - (t / v3) * cov
-                    + (3.0 * t / v5) * (b * b.transpose()));
+            let xi = f64::from(value[c]);
+            let g = Vector4::from_fn(|k, _| {
+                f64::from(along_x[c]) * f64::from(jacobian[k].0) + f64::from(along_y[c]) * f64::from(jacobian[k].1)
+            });
+            let t = f64::from(p.value[c]);
+            s.x += w * xi;
+            s.xx += w * xi * xi;
+            s.tx += t * xi;
+            s.tg += t * g;
+            s.g += w * g;
+            s.xg += (w * xi) * g;
+            s.gg += (w * g) * g.transpose();
         }
     }
-    let usable = f64::from(usable.max(1));
-    Quadratic { gradient: gradient / usable, hessian: hessian / usable }
+    let n = f64::from(sector.weight_sum);
+    let total: f64 = sector.channel_weights.iter().map(|&c| f64::from(c)).sum();
+    for (c, s) in sums.iter().enumerate() {
+        let variance = s.xx - s.x * s.x / n;
+        // As in the score: a flat patch and a flipped contrast count 0.
+        if sector.channel_weights[c] == 0.0 || variance <= 1e-8 || s.tx <= 0.0 {
+            continue;
+        }
+        // ZNCC(Δ) ≈ (T + aᵀΔ) / √(V + 2bᵀΔ + ΔᵀCΔ); its gradient and Hessian at 0.
+        let (t, a) = (s.tx, s.tg);
+        let b = s.xg - (s.x / n) * s.g;
+        let cov = s.gg - (s.g * s.g.transpose()) / n;
+        let root = variance.sqrt();
+        let (v3, v5) = (variance * root, variance * variance * root);
+        let weight = f64::from(sector.channel_weights[c]) / total;
+        terms.push((
+            weight * (a / root - (t / v3) * b),
+            weight
+                * (-(a * b.transpose() + b * a.transpose()) / v3 - (t / v3) * cov
+                    + (3.0 * t / v5) * (b * b.transpose())),
+        ));
+    }
+    terms
 }
 
 /// Newton steps from `p` = (u, v, θ°, ln magnification) on the finest level
@@ -113,7 +133,7 @@ pub(crate) fn newton_steps(
     max_log_scale: f64,
     iterations: usize,
 ) -> ([f64; 4], f32) {
-    let score = |q: &[f64; 4]| score_placed(level, plane, &placement(template, q));
+    let score = |q: &[f64; 4]| score_placed_parallel(level, plane, &placement(template, q));
     let (mut p, mut best) = (p, at_p);
     for _ in 0..iterations {
         let Quadratic { mut gradient, mut hessian } = quadratic(level, plane, &placement(template, &p));
@@ -162,6 +182,7 @@ pub(crate) fn newton_steps(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::score::score_placed;
     use crate::pyramid::Pyramid;
     use crate::AlignConfig;
     use image::{GrayImage, Luma, Rgb, RgbImage};

@@ -7,7 +7,8 @@
 //! the mean over sectors, in [0, 1].
 
 use crate::pyramid::Plane;
-use crate::template::{TemplateLevel, TemplatePoint};
+use crate::template::{Sector, TemplateLevel, TemplatePoint};
+use rayon::prelude::*;
 use wide::f32x4;
 
 /// Per channel Σ w·x, Σ w·x², Σ t·x, four lanes though the score uses three: a
@@ -200,9 +201,12 @@ fn each_sector<'a>(
     level: &'a TemplateLevel,
     mut sums_of: impl FnMut(std::ops::Range<usize>) -> Sums + 'a,
 ) -> impl Iterator<Item = Option<f32>> + 'a {
-    level.sectors.iter().map(move |sector| {
-        sector.usable.then(|| sums_of(sector.start..sector.end).zncc(sector.weight_sum, &sector.channel_weights))
-    })
+    level.sectors.iter().map(move |sector| sector_score(sector, &mut sums_of))
+}
+
+/// A sector's ZNCC from its sums (`None`: not usable, and not summed).
+fn sector_score(sector: &Sector, mut sums_of: impl FnMut(std::ops::Range<usize>) -> Sums) -> Option<f32> {
+    sector.usable.then(|| sums_of(sector.start..sector.end).zncc(sector.weight_sum, &sector.channel_weights))
 }
 
 /// The level's score from its sectors' own ([`sector_scores`]): their mean over the
@@ -234,9 +238,20 @@ pub(crate) fn score_placed(level: &TemplateLevel, plane: &Plane, place: &Placeme
     combine(level, |range| placed_sums(level, plane, place, range))
 }
 
-/// Each sector's own ZNCC with the template placed by `place` (`None`: not usable).
+/// [`score_placed`] with the sectors summed on rayon's threads, for the steps that
+/// run alone on the every-pixel level (the last refinement's Newton steps), where
+/// the second core would otherwise idle: each sector's sums are the same in the
+/// same order, and their mean is taken in the sectors' order, so the score is bit
+/// for bit [`score_placed`]'s. (On the sub-grid levels a score is too little work:
+/// waking a thread per score made the last refinement's ascent slower, not faster.)
+pub(crate) fn score_placed_parallel(level: &TemplateLevel, plane: &Plane, place: &Placement) -> f32 {
+    mean_score(sector_scores(level, plane, place))
+}
+
+/// Each sector's own ZNCC with the template placed by `place` (`None`: not usable),
+/// the sectors on rayon's threads (see [`score_placed_parallel`]).
 pub(crate) fn sector_scores(level: &TemplateLevel, plane: &Plane, place: &Placement) -> Vec<Option<f32>> {
-    each_sector(level, |range| placed_sums(level, plane, place, range)).collect()
+    level.sectors.par_iter().map(|sector| sector_score(sector, |range| placed_sums(level, plane, place, range))).collect()
 }
 
 fn placed_sums(level: &TemplateLevel, plane: &Plane, place: &Placement, range: std::ops::Range<usize>) -> Sums {

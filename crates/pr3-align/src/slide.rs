@@ -17,6 +17,7 @@ use crate::score::score_continuous;
 use crate::search::{refine_continuous, Candidate};
 use crate::template::Template;
 use nalgebra::{Matrix2, SymmetricEigen};
+use rayon::prelude::*;
 
 /// Stencil of the score's curvature, level pixels: wide enough to see past the
 /// pixel noise of the peak, narrow enough to stay on it.
@@ -51,7 +52,7 @@ pub(crate) fn slide(
     pyramid: &Pyramid,
     best: &Candidate,
     min_native_px: f64,
-    cost: impl Fn(&Candidate) -> f32,
+    cost: impl Fn(&Candidate) -> f32 + Sync,
 ) -> Slide {
     let k = (template.finest + 1).min(template.coarsest);
     let level = template.level(k);
@@ -64,17 +65,28 @@ pub(crate) fn slide(
     let own_score = score(u0, v0);
     let (dx, dy) = flattest_direction(u0, v0, own_score, score);
     let reach = f64::from(level.radius);
-    let (mut rival, mut rival_cost) = (Candidate { score: f32::MIN, ..*best }, 0.0);
+    let mut shifts = Vec::new();
     for sign in [-1.0, 1.0] {
         let mut d = min_native_px * 0.5f64.powi(k as i32);
         while d <= reach {
-            let (u, v) = (u0 + sign * d * dx, v0 + sign * d * dy);
-            let slid = Candidate { u: u / down, v: v / down, theta: best.theta, score: score(u, v) };
-            let c = cost(&slid);
-            if slid.score - c > rival.score - rival_cost {
-                (rival, rival_cost) = (slid, c);
-            }
+            shifts.push(sign * d);
             d += 1.0;
+        }
+    }
+    // The slid poses scored on rayon's threads (the slide runs alone), the best
+    // taken in their order, as one thread would.
+    let slid: Vec<(Candidate, f32)> = shifts
+        .par_iter()
+        .map(|&d| {
+            let (u, v) = (u0 + d * dx, v0 + d * dy);
+            let slid = Candidate { u: u / down, v: v / down, theta: best.theta, score: score(u, v) };
+            (slid, cost(&slid))
+        })
+        .collect();
+    let (mut rival, mut rival_cost) = (Candidate { score: f32::MIN, ..*best }, 0.0);
+    for (slid, c) in slid {
+        if slid.score - c > rival.score - rival_cost {
+            (rival, rival_cost) = (slid, c);
         }
     }
     Slide { rival, own_score, own_cost: cost(best), rival_cost }
