@@ -182,8 +182,8 @@ pub(crate) fn newton_steps(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::score::score_placed;
     use crate::pyramid::Pyramid;
+    use crate::score::score_placed;
     use crate::AlignConfig;
     use image::{GrayImage, Luma, Rgb, RgbImage};
     use pr3_types::ImagePose;

@@ -251,7 +251,11 @@ pub(crate) fn score_placed_parallel(level: &TemplateLevel, plane: &Plane, place:
 /// Each sector's own ZNCC with the template placed by `place` (`None`: not usable),
 /// the sectors on rayon's threads (see [`score_placed_parallel`]).
 pub(crate) fn sector_scores(level: &TemplateLevel, plane: &Plane, place: &Placement) -> Vec<Option<f32>> {
-    level.sectors.par_iter().map(|sector| sector_score(sector, |range| placed_sums(level, plane, place, range))).collect()
+    level
+        .sectors
+        .par_iter()
+        .map(|sector| sector_score(sector, |range| placed_sums(level, plane, place, range)))
+        .collect()
 }
 
 fn placed_sums(level: &TemplateLevel, plane: &Plane, place: &Placement, range: std::ops::Range<usize>) -> Sums {
