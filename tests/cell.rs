@@ -154,13 +154,13 @@ async fn the_taught_cell_revisits_every_viewpoint_relative_to_the_moved_object()
     assert_eq!(traces.len(), story.inspections.len(), "every run has a trace of its own");
 
     // --- Outside the window, and no object: refused at P0, nothing else moves.
-    let outside = pb::ObjectPlacement { x_m: taught.object.x_m + 0.065, ..taught.object.clone() };
+    let outside = pb::ObjectPlacement { x_m: taught.object.x_m + 0.065, ..taught.object };
     cell.place(&outside).await.unwrap();
     let run = inspect_with(&cell, "duck", |_| async {}).await;
     assert_eq!(run.state, pb::RunState::Refused as i32, "{} {}", state_name(&run), run.error);
     assert!(run.error.contains("from its taught position") && run.visits.is_empty(), "{}", run.error);
     assert_still_at_p0(&cell, "outside the window").await;
-    let absent = pb::ObjectPlacement { x_m: taught.object.x_m + 1.5, ..taught.object.clone() };
+    let absent = pb::ObjectPlacement { x_m: taught.object.x_m + 1.5, ..taught.object };
     cell.place(&absent).await.unwrap();
     let run = inspect_with(&cell, "duck", |_| async {}).await;
     assert_eq!(run.state, pb::RunState::Refused as i32, "{} {}", state_name(&run), run.error);
@@ -184,7 +184,7 @@ async fn the_taught_cell_revisits_every_viewpoint_relative_to_the_moved_object()
     cell.place(&taught.object).await.unwrap();
     let edge = TcpPose([0.0, -0.86, -0.10, std::f64::consts::PI, 0.0, 0.0]);
     cell.teach("duck-reach", &[("reach-edge".into(), edge)]).await.unwrap();
-    let further = pb::ObjectPlacement { y_m: taught.object.y_m - 0.07, ..taught.object.clone() };
+    let further = pb::ObjectPlacement { y_m: taught.object.y_m - 0.07, ..taught.object };
     cell.place(&further).await.unwrap();
     // The dry run measures where the arm is: at P0.
     cell.capture_at_p0("duck-reach").await.unwrap();

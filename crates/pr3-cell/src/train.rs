@@ -44,7 +44,7 @@ impl Cell {
         home: &pb::ObjectPlacement,
         placements: &[pb::ObjectPlacement],
     ) -> Result<Captured> {
-        let away = pb::ObjectPlacement { x_m: home.x_m + 2.0, ..home.clone() };
+        let away = pb::ObjectPlacement { x_m: home.x_m + 2.0, ..*home };
         self.place(&away).await?;
         let background_png = self.capture_at_p0(recipe).await.context("capturing the empty platform")?;
         let mut unlabeled_png = Vec::new();

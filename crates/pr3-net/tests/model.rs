@@ -88,7 +88,7 @@ fn checkpoint_round_trip_and_refusals() {
     let _ = Pr3Net::new(&vs_big.root(), &cfg_big);
     save_checkpoint(other.path(), &Checkpoint::new(cfg_big, "toy".into(), (128, 96)), &vs_big).unwrap();
     std::fs::copy(other.path().join(WEIGHTS_FILE), dir.path().join(WEIGHTS_FILE)).unwrap();
-    let err = load_checkpoint(dir.path(), Device::Cpu).err().expect("load must fail");
+    let err = load_checkpoint(dir.path(), Device::Cpu).expect_err("load must fail");
     assert!(matches!(err, NetError::Mismatch { .. }), "{err}");
     let msg = err.to_string();
     assert!(msg.contains("regression.fc1.weight") && msg.contains("input size"), "{msg}");
@@ -97,17 +97,17 @@ fn checkpoint_round_trip_and_refusals() {
     let vs_plain = nn::VarStore::new(Device::Cpu);
     let _ = Pr3Net::new(&vs_plain.root(), &NetConfig { coord_maps: false, ..cfg.clone() });
     vs_plain.save(dir.path().join(WEIGHTS_FILE)).unwrap();
-    let msg = load_checkpoint(dir.path(), Device::Cpu).err().expect("load must fail").to_string();
+    let msg = load_checkpoint(dir.path(), Device::Cpu).expect_err("load must fail").to_string();
     assert!(msg.contains("encoder.block1.conv1.conv.weight") && msg.contains("[4, 1, 3, 3]"), "{msg}");
 
     // Garbage and missing files.
     std::fs::write(dir.path().join(WEIGHTS_FILE), b"garbage").unwrap();
-    let msg = load_checkpoint(dir.path(), Device::Cpu).err().expect("load must fail").to_string();
+    let msg = load_checkpoint(dir.path(), Device::Cpu).expect_err("load must fail").to_string();
     assert!(msg.contains("not a safetensors file"), "{msg}");
     std::fs::write(dir.path().join("config.json"), b"{}").unwrap();
-    let msg = load_checkpoint(dir.path(), Device::Cpu).err().expect("load must fail").to_string();
+    let msg = load_checkpoint(dir.path(), Device::Cpu).expect_err("load must fail").to_string();
     assert!(msg.contains("config.json") && msg.contains("not a PR3Net model config"), "{msg}");
-    let msg = load_checkpoint(&dir.path().join("nope"), Device::Cpu).err().expect("load must fail").to_string();
+    let msg = load_checkpoint(&dir.path().join("nope"), Device::Cpu).expect_err("load must fail").to_string();
     assert!(msg.contains("model folder not found"), "{msg}");
 }
 

@@ -8,6 +8,7 @@ use pr3_store::{
     Database, DatasetContents, DatasetStore, JobState, JobStore, JobUpdate, Lineage, ModelRegistry, NewJob,
     NewModelVersion, NewRevision, NewRun, Recipe, RecipeStore, RunState, RunStore, StoreError,
 };
+use std::f64::consts::FRAC_PI_2;
 
 fn sha(seed: u8) -> String {
     format!("{seed:02x}").repeat(32)
@@ -194,7 +195,7 @@ mod suite {
         let running = db.submit(job("duck", None, "{}")).await.unwrap().job;
         let queued = db.submit(job("duck", None, "{}")).await.unwrap().job;
         db.claim_next().await.unwrap();
-        assert_eq!(db.interrupt_running("the process died").await.unwrap(), [running.id.clone()]);
+        assert_eq!(db.interrupt_running("the process died").await.unwrap(), std::slice::from_ref(&running.id));
         let interrupted = db.job(&running.id).await.unwrap();
         assert_eq!((interrupted.state, interrupted.error.as_str()), (JobState::Interrupted, "the process died"));
         assert_eq!(db.job(&queued.id).await.unwrap().state, JobState::Queued, "a queued job just waits");
@@ -235,7 +236,7 @@ fn taught(viewpoints: usize) -> Recipe {
     let viewpoint = |i: usize| Viewpoint {
         name: format!("side-{i}"),
         tcp_pose: [0.1 + 0.2, -0.35 - i as f64 * 1e-3, 0.4, std::f64::consts::PI, 1e-300, -0.0],
-        joints: [0.0, -1.5707963267948966, 1.2, -1.1, -1.5707963267948966, 0.3 * i as f64],
+        joints: [0.0, -FRAC_PI_2, 1.2, -1.1, -FRAC_PI_2, 0.3 * i as f64],
         speed: (i % 2 == 1).then_some(0.125),
         image_sha256: Some(sha(i as u8 + 10)),
     };
@@ -431,7 +432,7 @@ mod run_suite {
         let done = db.start_run(new_run("cell-1", "duck")).await.unwrap();
         db.finish_run(&done.id, RunState::Succeeded, "", "{}").await.unwrap();
         let interrupted = db.interrupt_runs("cell-1", "the orchestrator restarted").await.unwrap();
-        assert_eq!(interrupted, [mine.id.clone()]);
+        assert_eq!(interrupted, std::slice::from_ref(&mine.id));
         let mine = db.run(&mine.id).await.unwrap();
         assert_eq!((mine.state, mine.error.as_str()), (RunState::Interrupted, "the orchestrator restarted"));
         assert_eq!(db.run(&other.id).await.unwrap().state, RunState::Running, "another cell's run goes on");

@@ -120,13 +120,14 @@ async fn a_dropped_move_stops_the_arm_on_its_path_and_the_link_stays_usable() {
     // Dropping the move withdrew it: the program brakes at the move's own 1.2 m/s²
     // (0.25² / (2·1.2) = 26 mm), and `stop` returns once the arm stands.
     let stopped = client.stop(2.0).await.unwrap();
-    let s = sim.state.lock().unwrap();
-    assert!(s.motion.is_none(), "the arm still moves");
-    assert_eq!(s.actual_tcp_speed, [0.0; 6]);
-    assert_eq!(s.runtime_state, RuntimeState::Playing, "a stop keeps the program running");
-    // The servos trail the planner by micrometres as it comes to rest.
-    assert!(TcpPose(s.actual_tcp_pose).error_to(&stopped).0 < 1e-5);
-    drop(s);
+    {
+        let s = sim.state.lock().unwrap();
+        assert!(s.motion.is_none(), "the arm still moves");
+        assert_eq!(s.actual_tcp_speed, [0.0; 6]);
+        assert_eq!(s.runtime_state, RuntimeState::Playing, "a stop keeps the program running");
+        // The servos trail the planner by micrometres as it comes to rest.
+        assert!(TcpPose(s.actual_tcp_pose).error_to(&stopped).0 < 1e-5);
+    }
     let along = stopped.0[0] - start.0[0];
     let braking = stopped.0[0] - dropped_at.0[0];
     assert!((stopped.0[1] - start.0[1]).abs() < 1e-9 && (stopped.0[2] - start.0[2]).abs() < 1e-9);

@@ -240,11 +240,12 @@ impl Trapezoid {
 mod tests {
     use super::{Motion, Space, Step, Trapezoid};
     use nalgebra::Isometry3;
+    use std::f64::consts::FRAC_PI_2;
     use ur_kinematics::{TcpPose, UR5E};
 
     #[test]
     fn a_pure_rotation_takes_the_time_of_its_angle() {
-        let q = [-1.5707963, -1.6, 1.6, -1.6, -1.5707963, 0.0];
+        let q = [-FRAC_PI_2, -1.6, 1.6, -1.6, -FRAC_PI_2, 0.0];
         let start = TcpPose::from_isometry(&UR5E.forward(&q));
         let turned = {
             let mut t = start.to_isometry();

@@ -45,10 +45,10 @@ pub enum RobotError {
     Latched(String),
     /// The move was refused before it went out (nothing moved).
     #[error("the arm did not move: {0}")]
-    Refused(MotionError),
+    Refused(Box<MotionError>),
     /// The move ended badly; the fault is now latched.
     #[error("{0}")]
-    Fault(MotionError),
+    Fault(Box<MotionError>),
     /// An operator stopped it.
     #[error("stopped by an operator")]
     Stopped,
@@ -195,10 +195,10 @@ impl Robot {
         match outcome {
             Ok(value) => Ok(value),
             Err(MotionError::Stopped) => Err(RobotError::Stopped),
-            Err(e) if refused_before_motion(&e) => Err(RobotError::Refused(e)),
+            Err(e) if refused_before_motion(&e) => Err(RobotError::Refused(Box::new(e))),
             Err(e) => {
                 self.latch(&format!("{what}: {e}"));
-                Err(RobotError::Fault(e))
+                Err(RobotError::Fault(Box::new(e)))
             }
         }
     }

@@ -499,12 +499,13 @@ async fn a_protective_stop_mid_run_fails_it_and_nothing_moves_until_clear_fault(
     }
     // The stop comes while the arm is on its way to viewpoint 2, not between moves.
     loop {
-        let mut state = cell.sim.state.lock().unwrap();
-        if state.motion.is_some() {
-            state.protective_stop();
-            break;
+        {
+            let mut state = cell.sim.state.lock().unwrap();
+            if state.motion.is_some() {
+                state.protective_stop();
+                break;
+            }
         }
-        drop(state);
         tokio::time::sleep(Duration::from_millis(2)).await;
     }
     let last = running.await.unwrap().unwrap();

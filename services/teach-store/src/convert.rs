@@ -200,7 +200,7 @@ mod tests {
             }),
             measurement: Some(pb::Viewpoint {
                 name: "P0".into(),
-                tcp_pose: Some(pb::Pose { x: 0.4, y: -0.1, z: 0.45, rx: 3.14, ..Default::default() }),
+                tcp_pose: Some(pb::Pose { x: 0.4, y: -0.1, z: 0.45, rx: 3.1, ..Default::default() }),
                 joints: vec![0.0, -1.5, 1.2, -1.2, -1.57, 0.0],
                 speed: Some(0.2),
                 image_sha256: String::new(),
