@@ -38,22 +38,31 @@ pub struct Plane {
     pub data: Vec<[f32; 4]>,
 }
 
-/// ⌊v⌋ without the libm call that `f32::floor` is on the default x86-64 target (it
-/// has no SSE4.1 rounding instruction; the call was 4 % of an evaluation's time): a
-/// truncating cast, one less for a negative value with a fraction. Exact wherever
-/// |v| < 2²³, where every f32's integer part is an i32; elsewhere (and NaN) `floor`.
-#[inline]
-fn floor(v: f32) -> f32 {
+/// ⌊v⌋, as a float and as an index, without the libm call that `f32::floor` is on
+/// the default x86-64 target (it has no SSE4.1 rounding instruction): a truncating
+/// cast, one less for a negative value with a fraction, and the index from that
+/// integer rather than from a second (saturating) conversion of the float. Exact:
+/// where |v| < 2²³ every f32's integer part is an i32, and every f32 beyond is an
+/// integer already (±∞ and NaN their own floor). Without a call in it, the sums of
+/// the loops it is inlined into stay in registers.
+#[inline(always)]
+fn floor_index(v: f32) -> (f32, isize) {
     if v.abs() < 8_388_608.0 {
-        let t = v as i32 as f32;
-        if t > v {
-            t - 1.0
-        } else {
-            t
-        }
+        let t = v as i32;
+        let t = if t as f32 > v { t - 1 } else { t };
+        (t as f32, t as isize)
     } else {
-        v.floor()
+        beyond_i32(v)
     }
+}
+
+/// [`floor_index`] where |v| ≥ 2²³ or NaN: a separate, cold function, so that the
+/// common path stays a branch to it (computed beside it, the saturating cast cost
+/// the correlation loops more than the branch).
+#[cold]
+#[inline(never)]
+fn beyond_i32(v: f32) -> (f32, isize) {
+    (v, v as isize)
 }
 
 impl Plane {
@@ -108,12 +117,11 @@ impl Plane {
     /// The four pixels around continuous coordinates (pixel centres at integer + 0.5,
     /// clamped at the border) as vectors of their four channels, top-left, top-right,
     /// bottom-left, bottom-right, and the fractions across them along x and y.
-    #[inline]
+    #[inline(always)]
     fn taps(&self, x: f32, y: f32) -> ([f32x4; 4], f32x4, f32x4) {
         let (fx, fy) = (x - 0.5, y - 0.5);
-        let (x0, y0) = (floor(fx), floor(fy));
-        let (ax, ay) = (fx - x0, fy - y0);
-        let (x0, y0) = (x0 as isize, y0 as isize);
+        let ((fx0, x0), (fy0, y0)) = (floor_index(fx), floor_index(fy));
+        let (ax, ay) = (fx - fx0, fy - fy0);
         // Nearly every sample lies inside, where the four taps need no clamping
         // (clamping them all was 6 % of an evaluation's time).
         let inside = x0 >= 0 && y0 >= 0 && x0 + 1 < self.width as isize && y0 + 1 < self.height as isize;
@@ -129,7 +137,7 @@ impl Plane {
 
     /// Bilinear sample at continuous coordinates with pixel centres at
     /// integer + 0.5, clamped at the border.
-    #[inline]
+    #[inline(always)]
     pub fn bilinear(&self, x: f32, y: f32) -> [f32; 4] {
         // All four channels as one vector (SSE, NEON): per lane the scalar formula's
         // operations in its order, so bit for bit its result.
@@ -242,9 +250,11 @@ mod tests {
         values.extend([f32::MAX, f32::MIN, f32::INFINITY, f32::NEG_INFINITY]);
         for v in values {
             // == holds ±0 equal: -0.0 comes out as 0.0, which samples the same pixel.
-            assert_eq!(floor(v), v.floor(), "{v}");
+            let (f, i) = floor_index(v);
+            assert_eq!((f, i), (v.floor(), v.floor() as isize), "{v}");
         }
-        assert!(floor(f32::NAN).is_nan());
+        assert!(floor_index(f32::NAN).0.is_nan());
+        assert_eq!(floor_index(f32::NAN).1, 0);
     }
 
     #[test]

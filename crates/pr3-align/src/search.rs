@@ -810,7 +810,14 @@ pub(crate) fn ascend_rounds<const N: usize>(
             } else {
                 -h[axis]
             };
-            let moved = at(delta);
+            // A step to the stencil's end lands where `plus` or `minus` was scored.
+            let moved = if delta == h[axis] {
+                plus
+            } else if delta == -h[axis] {
+                minus
+            } else {
+                at(delta)
+            };
             if moved > best {
                 p[axis] += delta;
                 best = moved;
