@@ -164,7 +164,7 @@ impl LatticeOffsets {
 }
 
 /// ZNCC with the reference point at the centre of pixel (x, y), nearest sampling.
-pub(crate) fn score_lattice(level: &TemplateLevel, plane: &Plane, offsets: &LatticeOffsets, x: isize, y: isize) -> f32 {
+fn score_lattice(level: &TemplateLevel, plane: &Plane, offsets: &LatticeOffsets, x: isize, y: isize) -> f32 {
     let inside = x + offsets.min.0 >= 0
         && y + offsets.min.1 >= 0
         && x + offsets.max.0 < plane.width as isize
@@ -185,6 +185,54 @@ pub(crate) fn score_lattice(level: &TemplateLevel, plane: &Plane, offsets: &Latt
         }
         sums
     })
+}
+
+/// [`score_lattice`] at every x of `xs` on row y, in order, each handed to `each`:
+/// where two neighbouring positions both hold the template inside the plane, they
+/// are summed in one pass over the points. Each position's sums are added in the
+/// points' order as alone, so every score is bit for bit [`score_lattice`]'s; but
+/// the one pass keeps two independent chains of additions in flight where one
+/// position's sums wait on their own previous addition (the loop's bound: it does
+/// little else per point).
+pub(crate) fn score_lattice_row(
+    level: &TemplateLevel,
+    plane: &Plane,
+    offsets: &LatticeOffsets,
+    xs: std::ops::RangeInclusive<isize>,
+    y: isize,
+    mut each: impl FnMut(isize, f32),
+) {
+    let rows_inside = y + offsets.min.1 >= 0 && y + offsets.max.1 < plane.height as isize;
+    let mut x = *xs.start();
+    while x <= *xs.end() {
+        let pair_inside =
+            rows_inside && x < *xs.end() && x + offsets.min.0 >= 0 && x + 1 + offsets.max.0 < plane.width as isize;
+        if !pair_inside {
+            each(x, score_lattice(level, plane, offsets, x, y));
+            x += 1;
+            continue;
+        }
+        let base = y * plane.width as isize + x;
+        let (mut total, mut usable) = ([0.0f32; 2], 0);
+        for sector in level.sectors.iter().filter(|s| s.usable) {
+            let (mut left, mut right) = (Sums::default(), Sums::default());
+            let range = sector.start..sector.end;
+            for (p, &off) in level.points[range.clone()].iter().zip(&offsets.linear[range]) {
+                let i = (base + off) as usize;
+                let pair = &plane.data[i..i + 2];
+                left.add(p, &pair[0]);
+                right.add(p, &pair[1]);
+            }
+            // `mean_score`'s sum, in the sectors' order.
+            total[0] += left.zncc(sector.weight_sum, &sector.channel_weights);
+            total[1] += right.zncc(sector.weight_sum, &sector.channel_weights);
+            usable += 1;
+        }
+        let n = usable.max(1) as f32;
+        each(x, total[0] / n);
+        each(x + 1, total[1] / n);
+        x += 2;
+    }
 }
 
 /// The level's score from its sectors' sums: the mean ZNCC of the usable sectors.
@@ -358,6 +406,50 @@ mod tests {
         for (vector, scalar) in [sums.x, sums.xx, sums.tx].iter().zip(scalar) {
             let lanes = vector.to_array();
             assert_eq!(lanes[..3].iter().map(|v| v.to_bits()).collect::<Vec<_>>(), scalar.map(f32::to_bits));
+        }
+    }
+
+    #[test]
+    fn a_row_scored_in_pairs_is_each_position_scored_alone_bit_for_bit() {
+        use crate::{AlignConfig, Pyramid, Template};
+        use image::{GrayImage, Luma, Rgb, RgbImage};
+        use pr3_types::ImagePose;
+        // A shaded disc with a notch on a plain platform, seen shifted.
+        let draw = |cx: f64, cy: f64| {
+            let mut image = RgbImage::from_pixel(160, 120, Rgb([90, 100, 120]));
+            let mut mask = GrayImage::new(160, 120);
+            for (x, y, p) in image.enumerate_pixels_mut() {
+                let (dx, dy) = (f64::from(x) + 0.5 - cx, f64::from(y) + 0.5 - cy);
+                if dx.hypot(dy) <= 30.0 && !(dx > 10.0 && dy.abs() < 6.0) {
+                    *p = Rgb([(120.0 + 2.0 * dx) as u8, (140.0 - dy) as u8, 60]);
+                    mask.put_pixel(x, y, Luma([255]));
+                }
+            }
+            (image, mask)
+        };
+        let (image, mask) = draw(80.0, 60.0);
+        let cfg = AlignConfig::default();
+        let template = Template::new(&image, &mask, ImagePose::new(80.0, 60.0, 0.0), 1, &cfg).unwrap();
+        let (view, _) = draw(74.0, 63.0);
+        let pyramid = Pyramid::new(&view, None, template.features, template.finest, template.coarsest);
+        let k = template.finest;
+        let (level, plane) = (template.level(k), pyramid.level(k));
+        let parallax = template.parallax_at(k, 37.0, 31.0);
+        for delta in [0.0, 17.0, 200.0] {
+            let offsets = LatticeOffsets::new(level, delta, plane.width, &parallax);
+            // Rows and columns from beyond the border (the single, clamped path) to inside.
+            let width = plane.width as isize;
+            for y in [-3, 0, 5, plane.height as isize / 2, plane.height as isize - 1] {
+                let mut row = Vec::new();
+                score_lattice_row(level, plane, &offsets, -4..=width + 2, y, |x, z| row.push((x, z)));
+                let alone: Vec<_> =
+                    (-4..=width + 2).map(|x| (x, score_lattice(level, plane, &offsets, x, y))).collect();
+                assert_eq!(
+                    row.iter().map(|(x, z)| (*x, z.to_bits())).collect::<Vec<_>>(),
+                    alone.iter().map(|(x, z)| (*x, z.to_bits())).collect::<Vec<_>>(),
+                    "row {y}, turned {delta}°"
+                );
+            }
         }
     }
 

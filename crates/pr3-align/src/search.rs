@@ -4,7 +4,7 @@ use crate::bare::BareMap;
 use crate::part::angle_from_part;
 use crate::pyramid::{resized, Features, Plane, Pyramid};
 use crate::scale::refine_scale;
-use crate::score::{score_continuous, score_lattice, LatticeOffsets};
+use crate::score::{score_continuous, score_lattice_row, LatticeOffsets};
 use crate::slide::{slide, take_if_better};
 use crate::template::{ParallaxModel, Template};
 use crate::turn::turn_within_band;
@@ -681,10 +681,9 @@ fn coarse(template: &Template, pyramid: &Pyramid, prior: &ImagePose, cfg: &Align
             let offsets = LatticeOffsets::new(level, theta - template.pose.theta_deg, plane.width, &parallax);
             let mut placed = Vec::new();
             for y in ys.clone() {
-                for x in xs.clone() {
-                    let score = score_lattice(level, plane, &offsets, x, y);
+                score_lattice_row(level, plane, &offsets, xs.clone(), y, |x, score| {
                     placed.push(Candidate { u: x as f64 + 0.5, v: y as f64 + 0.5, theta, score });
-                }
+                });
             }
             placed
         })
@@ -733,12 +732,11 @@ fn refine_lattice(template: &Template, plane: &Plane, k: usize, c: &Candidate) -
         let theta = c.theta + j as f64 * step;
         let offsets = LatticeOffsets::new(level, theta - template.pose.theta_deg, plane.width, &parallax);
         for y in cy - 2..=cy + 2 {
-            for x in cx - 2..=cx + 2 {
-                let score = score_lattice(level, plane, &offsets, x, y);
+            score_lattice_row(level, plane, &offsets, cx - 2..=cx + 2, y, |x, score| {
                 if score > best.score {
                     best = Candidate { u: x as f64 + 0.5, v: y as f64 + 0.5, theta, score };
                 }
-            }
+            });
         }
     }
     best
