@@ -46,7 +46,7 @@ pub struct Plane {
 /// integer already (±∞ and NaN their own floor). Without a call in it, the sums of
 /// the loops it is inlined into stay in registers.
 #[inline(always)]
-fn floor_index(v: f32) -> (f32, isize) {
+pub(crate) fn floor_index(v: f32) -> (f32, isize) {
     if v.abs() < 8_388_608.0 {
         let t = v as i32;
         let t = if t as f32 > v { t - 1 } else { t };

@@ -6,7 +6,7 @@
 //! is the weighted mean over the template's channels with contrast, per sector, then
 //! the mean over sectors, in [0, 1].
 
-use crate::pyramid::Plane;
+use crate::pyramid::{floor_index, Plane};
 use crate::template::{Sector, TemplateLevel, TemplatePoint};
 use rayon::prelude::*;
 use wide::f32x4;
@@ -153,7 +153,7 @@ impl LatticeOffsets {
                 let (px, py) = (lever.0 * h, lever.1 * h);
                 let ox = c * p.dx + s * p.dy + px;
                 let oy = -s * p.dx + c * p.dy + py;
-                ((ox + 0.5).floor() as isize, (oy + 0.5).floor() as isize)
+                (floor_index(ox + 0.5).1, floor_index(oy + 0.5).1)
             })
             .collect();
         let linear = xy.iter().map(|&(x, y)| y * width as isize + x).collect();

@@ -443,10 +443,13 @@ impl PreparedImage {
     fn build(template: &Template, image: &RgbImage, judge: bool) -> Self {
         let built_for = (template.native_size, template.features, template.finest, template.coarsest);
         let native = resized(image, template.native_size);
-        let (pyramid, bare) = rayon::join(
-            || Pyramid::new(&native, None, template.features, template.finest, template.coarsest),
-            || template.background.as_ref().filter(|_| judge).map(|b| b.compare(&native)),
-        );
+        // One after the other, on the caller's thread: inference prepares the image
+        // beside the network on a second thread, and the two halves handed to rayon's
+        // pool from there made three busy threads on two cores (measured on the duck's
+        // and shape_b's test splits: the preparation 6.4-7.6 ms joined, 4.4-7.5 ms
+        // in turn; the network beside it 9.0-12.5 ms and 8.0-13.2 ms).
+        let pyramid = Pyramid::new(&native, None, template.features, template.finest, template.coarsest);
+        let bare = template.background.as_ref().filter(|_| judge).map(|b| b.compare(&native));
         Self { own: image.dimensions(), built_for, pyramid, bare }
     }
 }
