@@ -213,24 +213,21 @@ pub(crate) fn score_lattice_row(
             continue;
         }
         let base = y * plane.width as isize + x;
-        let (mut total, mut usable) = ([0.0f32; 2], 0);
-        for sector in level.sectors.iter().filter(|s| s.usable) {
-            let (mut left, mut right) = (Sums::default(), Sums::default());
-            let range = sector.start..sector.end;
-            for (p, &off) in level.points[range.clone()].iter().zip(&offsets.linear[range]) {
-                let i = (base + off) as usize;
-                let pair = &plane.data[i..i + 2];
-                left.add(p, &pair[0]);
-                right.add(p, &pair[1]);
-            }
-            // `mean_score`'s sum, in the sectors' order.
-            total[0] += left.zncc(sector.weight_sum, &sector.channel_weights);
-            total[1] += right.zncc(sector.weight_sum, &sector.channel_weights);
-            usable += 1;
-        }
-        let n = usable.max(1) as f32;
-        each(x, total[0] / n);
-        each(x + 1, total[1] / n);
+        let [left, right] = mean_scores(level.sectors.iter().map(|sector| {
+            sector.usable.then(|| {
+                let (mut left, mut right) = (Sums::default(), Sums::default());
+                let range = sector.start..sector.end;
+                for (p, &off) in level.points[range.clone()].iter().zip(&offsets.linear[range]) {
+                    let i = (base + off) as usize;
+                    let pair = &plane.data[i..i + 2];
+                    left.add(p, &pair[0]);
+                    right.add(p, &pair[1]);
+                }
+                [left, right].map(|sums| sums.zncc(sector.weight_sum, &sector.channel_weights))
+            })
+        }));
+        each(x, left);
+        each(x + 1, right);
         x += 2;
     }
 }
@@ -260,12 +257,21 @@ fn sector_score(sector: &Sector, mut sums_of: impl FnMut(std::ops::Range<usize>)
 /// The level's score from its sectors' own ([`sector_scores`]): their mean over the
 /// usable ones.
 pub(crate) fn mean_score(scores: impl IntoIterator<Item = Option<f32>>) -> f32 {
-    let (mut total, mut usable) = (0.0, 0);
+    let [mean] = mean_scores(scores.into_iter().map(|z| z.map(|z| [z])));
+    mean
+}
+
+/// [`mean_score`] of N placements at once, from each usable sector's N scores: per
+/// placement the same sum in the sectors' order.
+fn mean_scores<const N: usize>(scores: impl IntoIterator<Item = Option<[f32; N]>>) -> [f32; N] {
+    let (mut total, mut usable) = ([0.0f32; N], 0);
     for z in scores.into_iter().flatten() {
-        total += z;
+        for (total, z) in total.iter_mut().zip(z) {
+            *total += z;
+        }
         usable += 1;
     }
-    total / usable.max(1) as f32
+    total.map(|total| total / usable.max(1) as f32)
 }
 
 /// ZNCC with the reference point at continuous level coordinates (u, v) and the
