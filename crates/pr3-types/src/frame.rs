@@ -1,6 +1,8 @@
 //! The grayscale frame the network sees: one image resized to the network input.
 
-use image::{imageops::FilterType, DynamicImage};
+use fast_image_resize::images::{Image, ImageRef};
+use fast_image_resize::{FilterType, PixelType, ResizeAlg, ResizeOptions, Resizer};
+use image::DynamicImage;
 
 /// A grayscale image as row-major f32 intensities in [0, 1].
 #[derive(Clone, Debug, PartialEq)]
@@ -19,13 +21,36 @@ impl GrayFrame {
     /// Converts an image to grayscale and resizes it to `width`×`height` with a
     /// triangle (area-like) filter. Training sources and camera images both go
     /// through here, so the network sees one kind of resampling.
+    ///
+    /// The filter is `fast_image_resize`'s bilinear convolution, the same triangle
+    /// kernel stretched over the scale factor as `image`'s `FilterType::Triangle`
+    /// (the two agree to 2e-7 on a textured 896×600 image, 1e-6 at a factor that is
+    /// not an integer; a test checks it), but
+    /// vectorised: on the camera's 896×600 to the network's 112×75 it took a
+    /// millisecond and a half off a step that the network waits for
+    /// (`bench/RESULTS.md`, session 37).
     pub fn from_image(img: &DynamicImage, width: u32, height: u32) -> Self {
         let gray = img.to_luma32f();
-        let resized = if gray.width() == width && gray.height() == height {
-            gray
-        } else {
-            image::imageops::resize(&gray, width, height, FilterType::Triangle)
-        };
+        if gray.dimensions() == (width, height) {
+            return Self { width, height, data: gray.into_raw() };
+        }
+        if gray.width() == 0 || gray.height() == 0 || width == 0 || height == 0 {
+            // Nothing to sample from, or nothing to fill: `image`'s behaviour.
+            return Self::filled(width, height, 0.0);
+        }
+        let source = ImageRef::new(gray.width(), gray.height(), bytemuck::cast_slice(gray.as_raw()), PixelType::F32)
+            .expect("an f32 buffer of the image's own size is an F32 image");
+        let mut resized = Image::new(width, height, PixelType::F32);
+        let triangle = ResizeOptions::new().resize_alg(ResizeAlg::Convolution(FilterType::Bilinear));
+        Resizer::new().resize(&source, &mut resized, &triangle).expect("source and destination are both F32");
+        Self { width, height, data: bytemuck::pod_collect_to_vec(resized.buffer()) }
+    }
+
+    /// [`GrayFrame::from_image`] with `image`'s own triangle filter: what the frames
+    /// were made with before (session 36 and earlier), kept to check the two agree.
+    #[cfg(test)]
+    fn from_image_by_image_crate(img: &DynamicImage, width: u32, height: u32) -> Self {
+        let resized = image::imageops::resize(&img.to_luma32f(), width, height, image::imageops::FilterType::Triangle);
         Self { width, height, data: resized.into_raw() }
     }
 
@@ -125,6 +150,38 @@ mod tests {
         assert!((f.sample_reflect(1.0, 0.5) - 0.5).abs() < 1e-6);
         assert_eq!(f.sample_zero(-0.5, 0.5), 0.0);
         assert!((f.sample_zero(2.0, 0.5) - 0.5).abs() < 1e-6);
+    }
+
+    /// An RGB image with edges, gradients and fine texture (a camera image's kind
+    /// of content): every pixel differs from its neighbours.
+    fn textured(width: u32, height: u32) -> DynamicImage {
+        DynamicImage::ImageRgb8(image::RgbImage::from_fn(width, height, |x, y| {
+            let edge = if (x / 37 + y / 23) % 2 == 0 { 60 } else { 0 };
+            let grain = (x.wrapping_mul(7919) ^ y.wrapping_mul(104_729)) % 41;
+            image::Rgb([(x % 256) as u8, (edge + grain + y % 150) as u8, ((x * y) % 199) as u8])
+        }))
+    }
+
+    #[test]
+    fn the_frame_is_the_triangle_filter_that_the_image_crate_computes() {
+        // Down by the camera-to-network factor, by a factor that is not an integer,
+        // and up: each pixel as `image`'s Triangle gives it, to float rounding.
+        for ((w, h), (nw, nh)) in [((896, 600), (112, 75)), ((300, 201), (97, 64)), ((40, 30), (64, 48))] {
+            let image = textured(w, h);
+            let fast = GrayFrame::from_image(&image, nw, nh);
+            let reference = GrayFrame::from_image_by_image_crate(&image, nw, nh);
+            assert_eq!((fast.width, fast.height, fast.data.len()), (nw, nh, (nw * nh) as usize));
+            let worst = fast.data.iter().zip(&reference.data).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+            assert!(worst < 1e-5, "{w}×{h} → {nw}×{nh}: {worst} apart");
+        }
+    }
+
+    #[test]
+    fn a_frame_of_the_image_size_is_its_gray_and_an_empty_image_gives_zeros() {
+        let image = textured(16, 9);
+        assert_eq!(GrayFrame::from_image(&image, 16, 9).data, image.to_luma32f().into_raw());
+        let empty = DynamicImage::ImageRgb8(image::RgbImage::new(0, 0));
+        assert_eq!(GrayFrame::from_image(&empty, 4, 3), GrayFrame::filled(4, 3, 0.0));
     }
 
     #[test]
