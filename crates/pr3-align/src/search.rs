@@ -504,14 +504,24 @@ fn align_prepared(
     let slid = slide(template, pyramid, &slid_from, slide_min_px, bare);
     let best = take_if_better(template, plane, &best, &slid, bare);
     let part = template.asymmetric().filter(|_| cfg.angle_from_asymmetry);
-    // Where the whole view decides the angle, the higher peak of the pose's own band
-    // (an occluder's edge can hold the search a few degrees off).
-    let best = if part.is_none() { turn_within_band(template, plane, &best, bare) } else { best };
-    let (best, angle_margin, part_score, twin_margin) = match part {
+    // The angle: from the asymmetric part where there is one, otherwise the higher
+    // peak of the pose's own band (an occluder's edge can hold the search a few
+    // degrees off).
+    let (best, part_judged) = match part {
         Some(part) => {
             let (best, judged) = angle_from_part(template, part, plane, &best, cfg.accept.min_part_score as f32);
+            (best, Some(judged))
+        }
+        None => (turn_within_band(template, plane, &best, bare), None),
+    };
+    // The angle margin (or the part's judgement) with the half-turn twin, the
+    // position margin, and the magnified refinement all start from this pose and
+    // need nothing of each other: on rayon's threads together, so that the
+    // refinement's one-thread steps fill the core the margins leave idle.
+    let margins = || match part_judged {
+        Some(judged) => {
             let judged = judge.then_some(judged);
-            (best, judged.map(|j| f64::from(j.margin)), judged.map(|j| f64::from(j.score)), None)
+            (judged.map(|j| f64::from(j.margin)), judged.map(|j| f64::from(j.score)), None)
         }
         None => {
             let (margin, twin) = rayon::join(
@@ -526,24 +536,29 @@ fn align_prepared(
                         .then(|| f64::from(best.score - half_turn_twin(template, pyramid, &best, cfg)))
                 },
             );
-            (best, margin, None, twin)
+            (margin, None, twin)
         }
     };
     // The slide's margin holds where neither it nor the angle moved the pose.
     let unmoved = (best.u, best.v, best.theta) == (slid_from.u, slid_from.v, slid_from.theta);
-    let position_margin = judge.then(|| {
-        let slid = if unmoved { slid } else { slide(template, pyramid, &best, slide_min_px, bare) };
-        f64::from(slid.margin())
-    });
+    let position_margin = || {
+        judge.then(|| {
+            let slid = if unmoved { slid } else { slide(template, pyramid, &best, slide_min_px, bare) };
+            f64::from(slid.margin())
+        })
+    };
     // The pose from the magnified template; the score, which the acceptance and the
     // margins judge, stays the unmagnified one's, which their thresholds were set on.
-    let (found, scale) = if cfg.refine_scale {
-        let turn_fixed = template.asymmetric().is_some() && cfg.angle_from_asymmetry;
-        let scaled = refine_scale(template, plane, &best, turn_fixed);
-        (scaled.candidate, Some(scaled.scale))
-    } else {
-        (best, None)
+    let magnified = || {
+        if cfg.refine_scale {
+            let scaled = refine_scale(template, plane, &best, part.is_some());
+            (scaled.candidate, Some(scaled.scale))
+        } else {
+            (best, None)
+        }
     };
+    let ((angle_margin, part_score, twin_margin), (position_margin, (found, scale))) =
+        rayon::join(margins, || rayon::join(position_margin, magnified));
     let pose = ImagePose::new(found.u * level_px, found.v * level_px, found.theta).rescaled(native, own);
     let bare_share = judge.then(|| bare_share_of(template, image, &found, scale.unwrap_or(1.0))).flatten();
     Alignment {
@@ -691,7 +706,8 @@ fn coarse(template: &Template, pyramid: &Pyramid, prior: &ImagePose, cfg: &Align
             placed
         })
         .collect();
-    all.sort_by(|a, b| b.score.total_cmp(&a.score));
+    // Stable, as `sort_by` is, so ties rank as one thread ranks them.
+    all.par_sort_by(|a, b| b.score.total_cmp(&a.score));
     // Non-maximum suppression: a kept pose must differ from every kept one by more
     // than two angle steps or by half the object's radius. The coarse peak is blunt,
     // so a looser rule fills the list with shifted copies of one wrong pose (a
