@@ -25,10 +25,9 @@ impl GrayFrame {
     /// The filter is `fast_image_resize`'s bilinear convolution, the same triangle
     /// kernel stretched over the scale factor as `image`'s `FilterType::Triangle`
     /// (the two agree to 2e-7 on a textured 896×600 image, 1e-6 at a factor that is
-    /// not an integer; a test checks it), but
-    /// vectorised: on the camera's 896×600 to the network's 112×75 it took a
-    /// millisecond and a half off a step that the network waits for
-    /// (`bench/RESULTS.md`, session 37).
+    /// not an integer; a test checks it), but vectorised: from the camera's 896×600
+    /// to the network's 112×75 the frame takes 1.1 ms instead of 2.8, on the path
+    /// the network waits on (`bench/RESULTS.md`, session 37).
     pub fn from_image(img: &DynamicImage, width: u32, height: u32) -> Self {
         let gray = img.to_luma32f();
         if gray.dimensions() == (width, height) {
