@@ -25,6 +25,7 @@ mod search;
 mod slide;
 mod template;
 mod turn;
+mod typical;
 
 pub use ambiguity::{angle_from_asymmetry_for, angle_weight_for, rotation_ambiguity, RotationAmbiguity};
 pub use error::AlignError;
@@ -38,3 +39,4 @@ pub use search::{
     align, align_judged, align_judged_prepared, Acceptance, AlignConfig, Alignment, AngleSearch, Doubt, PreparedImage,
 };
 pub use template::{ParallaxModel, Silhouette, Template, TemplateLevel, TemplatePoint, BACKGROUND_FILE};
+pub use typical::{typical_score, whole_image_below, WHOLE_IMAGE_SHARE};

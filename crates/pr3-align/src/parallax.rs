@@ -77,6 +77,11 @@ pub struct ParallaxFit {
     /// [`crate::fit_reference_offset`]; this function leaves it `None`).
     #[serde(default)]
     pub reference: Option<crate::ReferenceFit>,
+    /// The median score of the object aligned, with the fitted model, over the
+    /// whole of each image given (see [`crate::typical_score`]; this function
+    /// leaves it `None`).
+    #[serde(default)]
+    pub typical_score: Option<f64>,
 }
 
 /// Fits γ for `template` (whose own γ is ignored) on `images`; `progress` is called
@@ -123,6 +128,7 @@ pub fn fit_parallax(
             plane: None,
             rounds: 0,
             reference: None,
+            typical_score: None,
         };
     }
     // γ from the object's own points: the ring's pixels are platform, which only
@@ -196,6 +202,7 @@ pub fn fit_parallax(
         plane,
         rounds,
         reference: None,
+        typical_score: None,
     }
 }
 

@@ -74,7 +74,8 @@ pub struct AlignConfig {
     /// When the best pose in the window scores below this, the whole image
     /// is searched as well and the better scoring result kept: the network then most
     /// likely looked at something else (a distractor, a shadow). `None`: the window
-    /// only.
+    /// only. Training sets it from the score the object typically reaches
+    /// ([`crate::whole_image_below`]); the default is the acceptance's least score.
     #[serde(default = "default_global_below")]
     pub global_below: Option<f64>,
     /// The template's parallax (see `Template::with_parallax`), learnt from the
@@ -89,9 +90,9 @@ pub struct AlignConfig {
 /// The least an alignment must show for its pose to be acted on.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Acceptance {
-    /// The score at or above which the window search is trusted without the
-    /// whole-image one (`AlignConfig::global_below`'s default): a pose scoring below
-    /// it after both searches has most likely not found the object.
+    /// The least score: a pose scoring below it after the window and the
+    /// whole-image search has most likely not found the object (also
+    /// `AlignConfig::global_below`'s default and its floor).
     pub min_score: f64,
     /// The least [`Alignment::angle_margin`]: below it the image hardly tells the
     /// angle found from another (a mug with its handle under an occluder). Set

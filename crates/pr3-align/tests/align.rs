@@ -763,3 +763,73 @@ fn a_block_slid_out_from_under_a_plate_onto_bare_platform_is_taken_back() {
     assert_eq!(weighted.bare_share, Some(0.0));
     assert_eq!(weighted.doubt(&cfg.accept), None, "{weighted:?}");
 }
+
+/// `image` with a long pale bar painted over it: 30 px wide, through `(u, v)` at
+/// `theta_deg`, across the whole image. To a plain block's template any piece of
+/// it is a look-alike: a straight-edged band of its width.
+fn with_bar(mut image: RgbImage, u: f64, v: f64, theta_deg: f64) -> RgbImage {
+    let (s, c) = theta_deg.to_radians().sin_cos();
+    for y in 0..H {
+        for x in 0..W {
+            let (du, dv) = (x as f64 + 0.5 - u, y as f64 + 0.5 - v);
+            if (s * du + c * dv).abs() <= 15.0 {
+                image.put_pixel(x, y, Rgb([205, 210, 220]));
+            }
+        }
+    }
+    image
+}
+
+/// [`block`] with a dark stamp burned into its middle, which a plain bar lacks.
+fn stamped_block(pose: ImagePose) -> (RgbImage, GrayImage) {
+    paint_object(pose, |a, b, _| {
+        let across = b.abs() / 15.0;
+        let stamp = a.abs() <= 30.0 && b.abs() <= 9.0;
+        (a.abs() <= 50.0 && b.abs() <= 15.0).then_some(if stamp {
+            [90.0, 60.0, 40.0]
+        } else {
+            [200.0 - 40.0 * across, 150.0 - 30.0 * across, 90.0]
+        })
+    })
+}
+
+#[test]
+fn a_look_alike_in_the_window_scoring_well_short_of_the_object_sends_the_search_over_the_whole_image() {
+    use pr3_align::{typical_score, whole_image_below};
+    let cfg = AlignConfig::default();
+    let annotated = ImagePose::new(150.0, 110.0, 20.0);
+    let (image, mask) = stamped_block(annotated);
+    let template = Template::new(&image, &mask, annotated, 2, &cfg).expect("template builds");
+    // The unlabeled images: the block alone, anywhere.
+    let unlabeled: Vec<RgbImage> = [(90.0, 80.0, 0.0), (200.0, 150.0, 75.0), (160.0, 100.0, 140.0)]
+        .map(|(u, v, t)| stamped_block(ImagePose::new(u, v, t)).0)
+        .into();
+    let typical = typical_score(&template, &unlabeled, &cfg).expect("three images");
+    assert!(typical > 0.9, "the block alone matches itself: {typical}");
+    assert_eq!(typical_score(&template, &[], &cfg), None);
+    // The block at one end of the image, a bar at the other where the network looked.
+    let truth = ImagePose::new(240.0, 170.0, 30.0);
+    let image = with_bar(stamped_block(truth).0, 70.0, 60.0, 110.0);
+    let prior = ImagePose::new(70.0, 60.0, 0.0);
+    let window = AlignConfig { search_radius_px: 30.0, global_below: None, ..cfg };
+    let off = |p: &ImagePose| (p.u - truth.u).hypot(p.v - truth.v);
+    let on_the_bar = align(&template, &image, &prior, &window);
+    assert!(off(&on_the_bar.pose) > 100.0, "{on_the_bar:?}");
+    // Above the acceptance's least score, so the fixed threshold leaves it be...
+    assert!(on_the_bar.score > cfg.accept.min_score, "{on_the_bar:?}");
+    let fixed = align(&template, &image, &prior, &AlignConfig { global_below: Some(cfg.accept.min_score), ..window });
+    assert!(off(&fixed.pose) > 100.0, "{fixed:?}");
+    // ...but well short of what the block scores where it is seen.
+    let below = whole_image_below(typical, &cfg.accept);
+    assert!(on_the_bar.score < below, "{} against {below}", on_the_bar.score);
+    let found = align(&template, &image, &prior, &AlignConfig { global_below: Some(below), ..window });
+    assert!(off(&found.pose) < 1.0 && angle_error_deg(found.pose.theta_deg, truth.theta_deg, 2) < 1.0, "{found:?}");
+}
+
+#[test]
+fn the_whole_image_threshold_is_a_share_of_the_typical_score_and_never_under_the_least_score_accepted() {
+    use pr3_align::{whole_image_below, Acceptance, WHOLE_IMAGE_SHARE};
+    let accept = Acceptance::default();
+    assert!((whole_image_below(0.9, &accept) - WHOLE_IMAGE_SHARE * 0.9).abs() < 1e-12);
+    assert_eq!(whole_image_below(0.3, &accept), accept.min_score);
+}

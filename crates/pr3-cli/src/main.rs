@@ -170,7 +170,8 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
-    /// Re-fit a model's alignment parallax on a data set's unlabeled images.
+    /// Re-fit a model's alignment parallax on a data set's unlabeled images, and the
+    /// object's typical score there, below which the whole image is searched.
     Calibrate {
         #[arg(long)]
         model: PathBuf,

@@ -1,12 +1,14 @@
 //! Calibrating the template alignment on the unlabeled images: the parallax
-//! gradient of the object (see `pr3_align::fit_parallax`).
+//! gradient of the object (see `pr3_align::fit_parallax`), and the score it
+//! typically reaches, below which the window is searched past
+//! (`pr3_align::typical_score`).
 
 use crate::progress::{Hooks, TrainEvent};
 use crate::TrainError;
 use pr3_align::{
     angle_from_asymmetry_for, angle_weight_for, asymmetric_part_height, fit_parallax, reference_offset_from_cells,
-    rotation_ambiguity, silhouette_for, AlignConfig, Anchor, ParallaxFit, ParallaxModel, ReferenceFit, SceneHeights,
-    Template,
+    rotation_ambiguity, silhouette_for, typical_score, whole_image_below, AlignConfig, Anchor, ParallaxFit,
+    ParallaxModel, ReferenceFit, SceneHeights, Template,
 };
 use pr3_synth::dataset::read_image;
 use pr3_synth::Dataset;
@@ -57,7 +59,9 @@ pub fn view_dependent_alignment(
 /// Fits the parallax on up to `max_images` unlabeled images, spread over the set,
 /// and, with `offset` and where dataset.json gives the scene's heights, its offset
 /// (`pr3_align::fit_reference_offset`); returns `cfg` with it, reporting its progress and findings to `hooks`.
-/// Where the asymmetric part decides the angle, also that part's height (`part_height`).
+/// Where the asymmetric part decides the angle, also that part's height (`part_height`);
+/// and the score under which the whole image is searched, from the object's typical
+/// score on the same images.
 pub fn calibrate_parallax(
     hooks: Hooks<'_>,
     dataset: &Dataset,
@@ -124,7 +128,26 @@ pub fn calibrate_parallax(
         None => ParallaxModel { asymmetric_offset: cfg.parallax.asymmetric_offset, ..fit.model },
     };
     let reference = reference.map(|(r, _)| r);
-    Ok((AlignConfig { parallax: model, ..*cfg }, Some(ParallaxFit { model, reference, ..fit })))
+    let cfg = AlignConfig { parallax: model, ..*cfg };
+    // What the object scores where it is seen, with the model just fitted: a window
+    // whose best falls well short of it is searched past (`pr3_align::typical_score`).
+    let started = Instant::now();
+    let typical_score = typical_score(&template.clone().with_parallax(model), &images, &cfg);
+    hooks.cancel.check()?;
+    let cfg = match typical_score {
+        Some(typical) => {
+            let below = whole_image_below(typical, &cfg.accept);
+            hooks.note(format!(
+                "alignment: the object's median score over the whole of {} unlabeled images {typical:.3}: \
+                 the whole image is searched where the window's best scores under {below:.3} ({:.0} s)",
+                images.len(),
+                started.elapsed().as_secs_f64()
+            ));
+            AlignConfig { global_below: Some(below), ..cfg }
+        }
+        None => cfg,
+    };
+    Ok((cfg, Some(ParallaxFit { model, reference, typical_score, ..fit })))
 }
 
 /// The parallax offset for `fit` from the scene's heights, and with it where the
