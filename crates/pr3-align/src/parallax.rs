@@ -12,7 +12,7 @@
 //! heights less so, and less again when measured once more at poses aligned with
 //! their own plane, for a few rounds.
 
-use crate::search::{align, AlignConfig, AngleSearch};
+use crate::search::{align, align_over_whole_image, AlignConfig, AngleSearch};
 use crate::template::{ParallaxModel, Template};
 use image::RgbImage;
 use pr3_types::ImagePose;
@@ -98,11 +98,14 @@ pub fn fit_parallax(
     // (the duck's γ 2.35e-4 -> 2.52e-4 per px along u, and one test image more
     // turned head to tail; bench/RESULTS.md, session 22).
     let cfg = &AlignConfig { refine_scale: false, ..*cfg };
-    let whole = AlignConfig { search_radius_px: f64::from(flat.native_size.0.max(flat.native_size.1)), ..*cfg };
-    let centre = ImagePose::new(0.5 * f64::from(flat.native_size.0), 0.5 * f64::from(flat.native_size.1), 0.0);
+    // Those that score under the least accepted score are searched once more with
+    // more candidates, whatever the model's own `global_below`: that threshold is
+    // set from the fit's images afterwards (`crate::typical_score`), and a model
+    // calibrated again must fit what its training fitted.
+    let first = AlignConfig { global_below: Some(cfg.accept.min_score), ..*cfg };
     let mut starts = Vec::new();
     for (i, image) in images.iter().enumerate() {
-        let found = align(&flat, image, &centre, &whole);
+        let found = align_over_whole_image(&flat, image, &first);
         if found.score >= MIN_SCORE {
             starts.push((i, image, found.pose));
         }

@@ -395,6 +395,22 @@ pub(crate) struct Candidate {
     pub(crate) score: f32,
 }
 
+/// [`align`] over the whole of `image`, from its centre: where nothing tells
+/// where the object is (an unlabeled image).
+pub(crate) fn align_over_whole_image(template: &Template, image: &RgbImage, cfg: &AlignConfig) -> Alignment {
+    let (w, h) = template.native_size;
+    let centre = ImagePose::new(0.5 * f64::from(w), 0.5 * f64::from(h), 0.0);
+    align(template, image, &centre, &cfg.over_whole_image(template.native_size))
+}
+
+impl AlignConfig {
+    /// This search with a window that holds every position of an image of
+    /// `native` size.
+    fn over_whole_image(&self, native: (u32, u32)) -> Self {
+        AlignConfig { search_radius_px: f64::from(native.0.max(native.1)), ..*self }
+    }
+}
+
 /// Aligns `template` in `image` near `prior` (native pixels of `image`). An image of
 /// another size than the template's is resized to it first (the same camera at
 /// another resolution setting), and the result is scaled back.
@@ -484,8 +500,7 @@ fn align_prepared(
         // the two mugs and two ducks it put at a wrong place with 8, 16 found one
         // of each, 24 all four; it runs on few images, so at no measurable fps;
         // bench/RESULTS.md).
-        let whole =
-            AlignConfig { search_radius_px: f64::from(native.0.max(native.1)), candidates: 3 * cfg.candidates, ..*cfg };
+        let whole = AlignConfig { candidates: 3 * cfg.candidates, ..cfg.over_whole_image(native) };
         let wide = search(template, pyramid, &prior, &whole);
         if wide.score > best.score {
             best = wide;

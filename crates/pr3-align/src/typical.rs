@@ -11,10 +11,9 @@
 //! So the threshold is a share of the median score of the object aligned over
 //! the whole of the unlabeled images, measured when the model is trained.
 
-use crate::search::{align, Acceptance, AlignConfig};
+use crate::search::{align_over_whole_image, Acceptance, AlignConfig};
 use crate::template::Template;
 use image::RgbImage;
-use pr3_types::ImagePose;
 
 /// The share of the object's typical score below which the window's best sends
 /// the search over the whole image. Chosen on the five dev objects' val splits
@@ -30,10 +29,9 @@ pub const WHOLE_IMAGE_SHARE: f64 = 0.8;
 /// none. A median, so that the images where the object is mostly hidden or the
 /// match wrong do not move it.
 pub fn typical_score(template: &Template, images: &[RgbImage], cfg: &AlignConfig) -> Option<f64> {
-    let (w, h) = template.native_size;
-    let whole = AlignConfig { search_radius_px: f64::from(w.max(h)), global_below: None, ..*cfg };
-    let centre = ImagePose::new(0.5 * f64::from(w), 0.5 * f64::from(h), 0.0);
-    let mut scores: Vec<f64> = images.iter().map(|image| align(template, image, &centre, &whole).score).collect();
+    // The window is the whole image already: no second whole-image search.
+    let cfg = AlignConfig { global_below: None, ..*cfg };
+    let mut scores: Vec<f64> = images.iter().map(|image| align_over_whole_image(template, image, &cfg).score).collect();
     if scores.is_empty() {
         return None;
     }
